@@ -1,0 +1,1 @@
+"""jaxmis: optimal multiple importance sampling in JAX."""

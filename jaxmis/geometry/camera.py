@@ -1,0 +1,114 @@
+"""Mitsuba 3's `perspective` sensor (pinhole, box filter), in JAX.
+
+In camera space the sensor looks along $+z$ with $+y$ up and $+x$ to the *left* (the
+convention of [`look_at`][jaxmis.geometry.transform.look_at]). Film positions are in
+$[0, 1]^2$ with $(0, 0)$ at the top-left corner; pixel `i` is row `i // width` (row 0 at the
+top), column `i % width`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Float, Int
+
+from .transform import identity, look_at, matrix
+
+__all__ = ["PerspectiveCamera"]
+
+_FOV_AXES = ("x", "y", "diagonal", "smaller", "larger")
+
+
+@dataclasses.dataclass(frozen=True)
+class PerspectiveCamera:
+    """A pinhole camera.
+
+    **Arguments:**
+
+    - `width`, `height`: film resolution in pixels.
+    - `fov`: field of view in degrees, measured along `fov_axis`.
+    - `fov_axis`: `"x"`, `"y"`, `"diagonal"`, `"smaller"` or `"larger"`, as in Mitsuba.
+    - `to_world`: camera-to-world 4×4 transform (default identity).
+    """
+
+    width: int
+    height: int
+    fov: float
+    fov_axis: str = "x"
+    to_world: Float[np.ndarray, "4 4"] = dataclasses.field(default_factory=identity)
+
+    def __post_init__(self):
+        if int(self.width) < 1 or int(self.height) < 1:
+            raise ValueError(f"resolution must be positive, got {self.width}x{self.height}")
+        if not 0 < float(self.fov) < 180:
+            raise ValueError(f"fov must lie in (0, 180) degrees, got {self.fov}")
+        if self.fov_axis not in _FOV_AXES:
+            raise ValueError(f"fov_axis must be one of {_FOV_AXES}, got {self.fov_axis!r}")
+        m = matrix(self.to_world)
+        m.setflags(write=False)
+        object.__setattr__(self, "width", int(self.width))
+        object.__setattr__(self, "height", int(self.height))
+        object.__setattr__(self, "fov", float(self.fov))
+        object.__setattr__(self, "to_world", m)
+
+    @classmethod
+    def from_look_at(cls, origin, target, up, **kwargs) -> PerspectiveCamera:
+        """A camera at `origin` looking at `target` (Mitsuba's `look_at`)."""
+        return cls(to_world=look_at(origin, target, up), **kwargs)
+
+    @property
+    def num_pixels(self) -> int:
+        return self.width * self.height
+
+    @property
+    def x_fov(self) -> float:
+        """Horizontal field of view in degrees (Mitsuba's `parse_fov`)."""
+        aspect = self.width / self.height
+        axis = self.fov_axis
+        if axis == "smaller":
+            axis = "y" if aspect > 1 else "x"
+        elif axis == "larger":
+            axis = "x" if aspect > 1 else "y"
+        half = math.radians(self.fov) / 2
+        if axis == "x":
+            return self.fov
+        if axis == "y":
+            return math.degrees(2 * math.atan(math.tan(half) * aspect))
+        width = 2 * math.tan(half) / math.sqrt(1 + 1 / aspect**2)
+        return math.degrees(2 * math.atan(width / 2))
+
+    def film_rays(
+        self, film: Float[ArrayLike, "K 2"]
+    ) -> tuple[Float[Array, "K 3"], Float[Array, "K 3"]]:
+        """Rays through film positions `film` in $[0, 1]^2$ (Mitsuba's `sample_ray` with
+        `sample2 = film`).
+
+        **Returns:** `(origins, dirs)`, `[K, 3]` each, `dirs` unit length.
+        """
+        film = jnp.asarray(film)
+        tan_x = math.tan(math.radians(self.x_fov) / 2)
+        tan_y = tan_x * self.height / self.width
+        x = (1 - 2 * film[:, 0]) * tan_x
+        y = (1 - 2 * film[:, 1]) * tan_y
+        m = jnp.asarray(self.to_world, film.dtype)
+        d = [m[i, 0] * x + m[i, 1] * y + m[i, 2] for i in range(3)]
+        inv = 1 / jnp.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+        dirs = jnp.stack([c * inv for c in d], -1)
+        return jnp.broadcast_to(m[:3, 3], dirs.shape), dirs
+
+    def generate_rays(
+        self, pixel_index: Int[ArrayLike, " K"], jitter: Float[ArrayLike, "K 2"]
+    ) -> tuple[Float[Array, "K 3"], Float[Array, "K 3"]]:
+        """Camera rays for pixels `pixel_index` at sub-pixel offsets `jitter` in $[0, 1)^2$
+        (uniform jitter = box filter).
+
+        **Returns:** `(origins, dirs)`, `[K, 3]` each, `dirs` unit length.
+        """
+        pixel_index, jitter = jnp.asarray(pixel_index), jnp.asarray(jitter)
+        col = (pixel_index % self.width).astype(jitter.dtype)
+        row = (pixel_index // self.width).astype(jitter.dtype)
+        film = jnp.stack([(col + jitter[:, 0]) / self.width, (row + jitter[:, 1]) / self.height], -1)
+        return self.film_rays(film)

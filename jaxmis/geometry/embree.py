@@ -1,0 +1,193 @@
+"""Ray tracing with Embree (via embreex) for triangles plus numpy for analytic spheres.
+
+This is the non-differentiable half of the renderer: it finds *which* primitive each ray hits;
+[`jaxmis.geometry.hits`][] recomputes the hit differentiably.
+
+Conventions: rays are `origins + t * dirs` with `[N, 3]` arrays (any float dtype; Embree
+sees float32, spheres are intersected in float64); directions need not be unit and `t` is in
+units of their length. Embree's `tnear` is 0, so rays leaving a surface must start from
+[`RayTracer.offset_origin`][].
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from typing import NamedTuple
+
+import numpy as np
+from embreex import mesh_construction, rtcore_scene
+from jaxtyping import Bool, Float, Int
+
+from .mesh import TriangleMesh
+from .sphere import Spheres, spheres_closest_hit
+
+__all__ = ["Hits", "RayTracer"]
+
+#: Origin offset as a fraction of the largest absolute scene coordinate.
+RELATIVE_EPSILON = 1e-4
+
+
+class Hits(NamedTuple):
+    """Closest hits: `t` float64 `[N]` (`inf` on a miss) and global `prim` int32 `[N]`
+    (triangles `0..F-1`, spheres `F..F+S-1`, `-1` on a miss)."""
+
+    t: Float[np.ndarray, " N"]
+    prim: Int[np.ndarray, " N"]
+
+
+class RayTracer:
+    """Closest-hit and occlusion queries on one triangle mesh plus spheres.
+
+    **Arguments:**
+
+    - `mesh`: the (merged) triangle mesh; may be empty or `None`.
+    - `spheres`: analytic spheres or `None`.
+    - `threads`: worker threads (default: the CPUs available). Embree releases the GIL.
+    - `chunk_size`: rays per task handed to a thread.
+
+    The scene is immutable: build a new tracer when the geometry changes.
+    """
+
+    def __init__(
+        self,
+        mesh: TriangleMesh | None = None,
+        spheres: Spheres | None = None,
+        *,
+        threads: int | None = None,
+        chunk_size: int = 1 << 16,
+    ):
+        self.mesh = mesh if mesh is not None else TriangleMesh(np.zeros((0, 3)), np.zeros((0, 3)))
+        self.spheres = spheres if spheres is not None else Spheres(np.zeros((0, 3)), np.zeros(0))
+        self.threads = threads or len(os.sched_getaffinity(0))
+        self.chunk_size = int(chunk_size)
+        self.num_triangles, self.num_spheres = self.mesh.num_faces, len(self.spheres)
+        self._face_normals = self.mesh.face_normals()
+        self._scene = None
+        if self.num_triangles:
+            self._scene = rtcore_scene.EmbreeScene()
+            used = self.mesh.vertices[self.mesh.faces.reshape(-1)]
+            mesh_construction.TriangleMesh(
+                self._scene,
+                np.ascontiguousarray(self.mesh.vertices, np.float32),
+                np.ascontiguousarray(self.mesh.faces, np.int32),
+            )
+        else:
+            used = np.zeros((0, 3))
+        c, r = self.spheres.centers, self.spheres.radii[:, None]
+        coords = np.concatenate([np.abs(used).reshape(-1), np.abs(c + r).ravel(), np.abs(c - r).ravel()])
+        extent = float(coords.max()) if coords.size else 0.0
+        #: Distance by which [`offset_origin`][] moves a point off its surface.
+        self.epsilon = RELATIVE_EPSILON * (extent if extent > 0 else 1.0)
+
+    # -- queries -------------------------------------------------------------------------
+
+    def _map(self, fn, n: int) -> None:
+        starts = range(0, n, self.chunk_size)
+        if self.threads == 1 or n <= self.chunk_size:
+            for s in starts:
+                fn(slice(s, min(s + self.chunk_size, n)))
+            return
+        with ThreadPoolExecutor(self.threads) as pool:
+            list(pool.map(lambda s: fn(slice(s, min(s + self.chunk_size, n))), starts))
+
+    @staticmethod
+    def _rays(origins, dirs):
+        o, d = np.asarray(origins), np.asarray(dirs)
+        if o.ndim != 2 or o.shape[1] != 3 or d.shape != o.shape:
+            raise ValueError(f"origins and dirs must both be [N, 3], got {o.shape}, {d.shape}")
+        return o, d
+
+    def closest_hit(self, origins: Float[np.ndarray, "N 3"], dirs: Float[np.ndarray, "N 3"]) -> Hits:
+        """The nearest hit with `t > 0` for each ray."""
+        o, d = self._rays(origins, dirs)
+        t = np.full(len(o), np.inf)
+        prim = np.full(len(o), -1, np.int32)
+
+        def work(sl):
+            if self._scene is not None:
+                res = self._scene.run(
+                    np.ascontiguousarray(o[sl], np.float32),
+                    np.ascontiguousarray(d[sl], np.float32),
+                    output=1,
+                )
+                hit = res["geomID"] >= 0
+                t[sl] = np.where(hit, res["tfar"], np.inf)
+                prim[sl] = np.where(hit, res["primID"], -1)
+            if self.num_spheres:
+                ts, ks = spheres_closest_hit(self.spheres, o[sl], d[sl])
+                closer = ts < t[sl]
+                t[sl] = np.where(closer, ts, t[sl])
+                prim[sl] = np.where(closer, ks + self.num_triangles, prim[sl])
+
+        self._map(work, len(o))
+        return Hits(t, prim)
+
+    def occluded(
+        self,
+        origins: Float[np.ndarray, "N 3"],
+        dirs: Float[np.ndarray, "N 3"],
+        tmax: Float[np.ndarray, " N"] | float = np.inf,
+    ) -> Bool[np.ndarray, " N"]:
+        """Whether anything is hit with `0 < t < tmax` (`tmax` scalar or `[N]`)."""
+        o, d = self._rays(origins, dirs)
+        tmax = np.broadcast_to(np.asarray(tmax, np.float64), (len(o),))
+        out = np.zeros(len(o), bool)
+
+        def work(sl):
+            if self._scene is not None:
+                far = np.minimum(tmax[sl], np.finfo(np.float32).max).astype(np.float32)
+                res = self._scene.run(
+                    np.ascontiguousarray(o[sl], np.float32),
+                    np.ascontiguousarray(d[sl], np.float32),
+                    query="OCCLUDED",
+                    output=0,
+                    dists=far,  # overwritten in place by embreex
+                )
+                out[sl] = res != -1
+            if self.num_spheres:
+                out[sl] |= spheres_closest_hit(self.spheres, o[sl], d[sl], tmax[sl])[1] >= 0
+
+        self._map(work, len(o))
+        return out
+
+    # -- surfaces and self-intersection -----------------------------------------------------
+
+    def normals(self, prim: Int[np.ndarray, " N"], points: Float[np.ndarray, "N 3"]) -> Float[np.ndarray, "N 3"]:
+        """Unit geometric normals at `points` on primitives `prim` (zero where `prim == -1`)."""
+        prim = np.asarray(prim)
+        n = np.zeros((len(prim), 3))
+        tri = (prim >= 0) & (prim < self.num_triangles)
+        n[tri] = self._face_normals[prim[tri]]
+        sph = prim >= self.num_triangles
+        k = prim[sph] - self.num_triangles
+        n[sph] = (np.asarray(points, np.float64)[sph] - self.spheres.centers[k]) / self.spheres.radii[k, None]
+        return n
+
+    def offset_origin(
+        self, p: Float[np.ndarray, "N 3"], n: Float[np.ndarray, "N 3"], d: Float[np.ndarray, "N 3"]
+    ) -> Float[np.ndarray, "N 3"]:
+        """Move surface points `p` by `epsilon` along their geometric normal `n`, to the side
+        that direction `d` leaves toward, so a ray from there does not hit its own surface."""
+        p, n, d = (np.asarray(a, np.float64) for a in (p, n, d))
+        length = np.linalg.norm(n, axis=-1, keepdims=True)
+        unit = np.divide(n, length, out=np.zeros_like(n), where=length > 0)
+        side = np.where(np.sum(unit * d, axis=-1, keepdims=True) < 0, -1.0, 1.0)
+        return p + (side * self.epsilon) * unit
+
+    def visible(
+        self,
+        p: Float[np.ndarray, "N 3"],
+        n_p: Float[np.ndarray, "N 3"],
+        q: Float[np.ndarray, "N 3"],
+        n_q: Float[np.ndarray, "N 3"],
+    ) -> Bool[np.ndarray, " N"]:
+        """Mutual visibility of surface points `p` and `q` (normals `n_p`, `n_q`).
+
+        Both ends are offset off their surfaces toward each other and the shadow ray runs
+        between the offset points (`tmax = 1`), so neither surface blocks it.
+        """
+        p, q = np.asarray(p, np.float64), np.asarray(q, np.float64)
+        a = self.offset_origin(p, n_p, q - p)
+        b = self.offset_origin(q, n_q, p - q)
+        return ~self.occluded(a, b - a, 1.0)

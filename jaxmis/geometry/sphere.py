@@ -1,0 +1,112 @@
+"""Analytic spheres: numpy closest hit for the tracer, JAX per-component intersection.
+
+Ray parameters `t` are in units of the direction's length (directions need not be unit).
+Only roots with `t > 0` count, so a ray starting inside a sphere hits its far side.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float, Int
+
+__all__ = ["Spheres", "ray_sphere", "spheres_closest_hit"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Spheres:
+    """A set of spheres: `centers` `[S, 3]` and `radii` `[S]` (> 0), stored as float64."""
+
+    centers: Float[np.ndarray, "S 3"]
+    radii: Float[np.ndarray, " S"]
+
+    def __post_init__(self):
+        c = np.array(self.centers, dtype=np.float64).reshape(-1, 3)
+        r = np.array(self.radii, dtype=np.float64).reshape(-1)
+        if len(c) != len(r):
+            raise ValueError(f"{len(c)} centers but {len(r)} radii")
+        if not (np.all(np.isfinite(c)) and np.all(np.isfinite(r)) and np.all(r > 0)):
+            raise ValueError("sphere centers must be finite and radii finite and positive")
+        c.setflags(write=False)
+        r.setflags(write=False)
+        object.__setattr__(self, "centers", c)
+        object.__setattr__(self, "radii", r)
+
+    def __len__(self) -> int:
+        return len(self.radii)
+
+    def area(self) -> Float[np.ndarray, " S"]:
+        """Per-sphere surface areas."""
+        return 4 * np.pi * self.radii**2
+
+
+def _roots(f, d, r2, dot):
+    """Coefficients of $a t^2 + 2 b t + c = 0$ for $|f + t d| = r$ and $b^2 - a c$, computed
+    without cancellation (Ray Tracing Gems, ch. 7)."""
+    a = dot(d, d)
+    b = dot(f, d)
+    c = dot(f, f) - r2
+    g = [fi - (b / a) * di for fi, di in zip(f, d)]
+    disc = a * (r2 - dot(g, g))  # = b^2 - a c, without cancellation
+    return a, b, c, disc
+
+
+def _dot_np(u, v):
+    return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+
+
+def spheres_closest_hit(
+    spheres: Spheres,
+    origins: Float[np.ndarray, "N 3"],
+    dirs: Float[np.ndarray, "N 3"],
+    tmax: Float[np.ndarray, " N"] | None = None,
+) -> tuple[Float[np.ndarray, " N"], Int[np.ndarray, " N"]]:
+    """Closest sphere hit per ray with `0 < t < tmax` (numpy, float64).
+
+    **Returns:** `(t, index)`: `t` float64 (`inf` on a miss), `index` int32 into `spheres`
+    (`-1` on a miss).
+    """
+    o = np.asarray(origins, dtype=np.float64).T
+    d = np.asarray(dirs, dtype=np.float64).T
+    n = o.shape[1]
+    best = np.full(n, np.inf) if tmax is None else np.array(tmax, dtype=np.float64)
+    idx = np.full(n, -1, np.int32)
+    for s, (cen, rad) in enumerate(zip(spheres.centers, spheres.radii)):
+        f = o - cen[:, None]
+        a, b, c, disc = _roots(f, d, rad * rad, _dot_np)
+        ok = disc >= 0
+        q = -(b + np.copysign(np.sqrt(np.where(ok, disc, 0.0)), b))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t0, t1 = q / a, c / q
+        near, far = np.minimum(t0, t1), np.maximum(t0, t1)
+        t = np.where(near > 0, near, far)
+        hit = ok & (t > 0) & (t < best)
+        best = np.where(hit, t, best)
+        idx[hit] = s
+    if tmax is not None:
+        best[idx < 0] = np.inf
+    return best, idx
+
+
+def ray_sphere(center, radius, origin, direction) -> tuple[Array, Array]:
+    """Differentiable ray–sphere intersection in JAX, written per component.
+
+    **Arguments:** `center`, `origin`, `direction`: tuples `(x, y, z)` of broadcastable
+    arrays; `radius`: array.
+
+    **Returns:** `(t, hit)`: the smallest root with `t > 0` (finite filler 0 where `hit` is
+    False, so gradients stay finite) and the boolean hit mask.
+    """
+    f = tuple(o - c for o, c in zip(origin, center))
+    a, b, c, disc = _roots(f, direction, radius * radius, _dot_np)
+    ok = disc >= 0
+    sq = jnp.sqrt(jnp.where(ok, disc, 1.0))
+    q = -(b + jnp.where(b >= 0, sq, -sq))
+    q_safe = jnp.where(q == 0, 1.0, q)
+    t0, t1 = q / a, c / q_safe
+    near, far = jnp.minimum(t0, t1), jnp.maximum(t0, t1)
+    t = jnp.where(near > 0, near, far)
+    hit = ok & (q != 0) & (t > 0)
+    return jnp.where(hit, t, 0.0), hit

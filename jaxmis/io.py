@@ -1,0 +1,119 @@
+"""Atomic result files and run metadata, shared by every command that writes results.
+
+Every writer goes through a temporary file in the destination's folder that is renamed over the
+destination once complete, so a reader never sees a half-written file, and an interrupted run
+leaves the previous result in place.
+"""
+
+import contextlib
+import datetime
+import importlib.metadata
+import json
+import os
+import platform
+import sys
+import tempfile
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+DEFAULT_PACKAGES = ("jaxmis", "jax", "jaxlib", "numpy", "scipy", "equinox")
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """A temporary path to write `path` through, for writers that want a file name
+    (`matplotlib.pyplot.savefig`, `imageio.imwrite`, ...).
+
+    The temporary file lies in the same folder (created if needed) and keeps the suffix, so
+    format detection by extension still works. It replaces `path` when the block exits
+    normally and is removed when the block raises.
+
+    **Arguments:**
+    - `path`: the destination.
+
+    **Returns:** a context manager yielding the temporary `Path`.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
+    os.close(fd)
+    tmp = Path(tmp)
+    try:
+        yield tmp
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the usual permissions
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def write_bytes(path: str | os.PathLike, data: bytes) -> Path:
+    """Write `data` to `path` atomically (temporary file, fsync, rename). Returns the path."""
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as file:
+            file.write(data)
+            file.flush()
+            os.fsync(file.fileno())
+    return Path(path)
+
+
+def write_text(path: str | os.PathLike, text: str) -> Path:
+    """Write `text` (UTF-8) to `path` atomically. Returns the path."""
+    return write_bytes(path, text.encode("utf-8"))
+
+
+def _to_builtin(value: Any) -> Any:
+    """`json.dumps` hook: arrays become (nested) lists, array scalars Python numbers."""
+    if hasattr(value, "__array__"):
+        array = np.asarray(value)
+        return array.item() if array.ndim == 0 else array.tolist()
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"{type(value).__name__} is not JSON serializable")
+
+
+def write_json(path: str | os.PathLike, obj: Any, *, indent: int = 2) -> Path:
+    """Write `obj` as JSON to `path` atomically. Returns the path.
+
+    NumPy/JAX arrays and scalars are converted to lists and numbers. Non-finite floats are
+    written as `NaN`/`Infinity` (Python's `json` reads them back; strict parsers do not).
+    """
+    text = json.dumps(obj, indent=indent, default=_to_builtin)
+    return write_text(path, text + "\n")
+
+
+def run_metadata(
+    *,
+    command: Sequence[str] | None = None,
+    seed: int | None = None,
+    config: dict | None = None,
+    packages: Sequence[str] = DEFAULT_PACKAGES,
+) -> dict:
+    """What is needed to reproduce a result: command line, seed, configuration, versions, time.
+
+    **Arguments:**
+    - `command`: the command line (default `sys.argv`).
+    - `seed`: the random seed used.
+    - `config`: every other setting that affects the result.
+    - `packages`: distributions whose installed versions are recorded (missing ones as None).
+
+    **Returns:** `{"command", "seed", "config", "versions", "timestamp"}`, JSON-serializable;
+    `versions` also holds `python` and `platform`, `timestamp` is UTC ISO 8601.
+    """
+    versions = {"python": platform.python_version(), "platform": platform.platform()}
+    for name in packages:
+        try:
+            versions[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            versions[name] = None
+    return {
+        "command": list(sys.argv if command is None else command),
+        "seed": seed,
+        "config": dict(config or {}),
+        "versions": versions,
+        "timestamp": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+    }

@@ -1,0 +1,499 @@
+"""Mitsuba scene XML → a tree of `Plugin`s with typed, located properties.
+
+This layer knows Mitsuba's XML *syntax* (property tags, transforms, `<default>`/`$name`
+substitution, `<include>`, `<ref>`, `<alias>`, `<path>`, version upgrades) but nothing about
+what a plugin means; `_load.py` interprets the tree. Every element keeps its file and line
+(expat's `CurrentLineNumber`), so every message can name `file:line`.
+
+Differences from Mitsuba 3's own parser, all in the lenient direction:
+- camelCase property names (`toWorld`, `sampleCount`, `intIOR`) are converted to snake_case
+  in files of *any* version (Mitsuba converts only in files older than 2.0), and `diffuse`'s
+  `diffuse_reflectance` is renamed `reflectance` (Mitsuba: files < 2.0 only).
+- `<lookAt>` is accepted as `<lookat>`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import re
+import warnings
+import xml.parsers.expat
+from typing import Any
+
+import numpy as np
+
+from ..geometry import transform as T
+
+__all__ = ["Loc", "Plugin", "Prop", "SceneFileError", "SceneFileWarning", "parse_file",
+           "to_snake_case"]
+
+
+class SceneFileError(ValueError):
+    """A scene file that cannot be loaded (or rendered as Mitsuba would); names file:line."""
+
+
+class SceneFileWarning(UserWarning):
+    """Something in a scene file is ignored or approximated; names file:line."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Loc:
+    file: str
+    line: int
+
+    def __str__(self) -> str:
+        return f"{self.file}:{self.line}"
+
+
+def fail(loc: Loc, msg: str) -> SceneFileError:
+    return SceneFileError(f"{loc}: {msg}")
+
+
+def warn(loc: Loc, msg: str) -> None:
+    warnings.warn(f"{loc}: {msg}", SceneFileWarning, stacklevel=3)
+
+
+# --------------------------------------------------------------------------------------
+# Raw elements (expat, with line numbers)
+# --------------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass
+class _El:
+    tag: str
+    attrs: dict[str, str]
+    line: int
+    children: list[_El] = dataclasses.field(default_factory=list)
+
+
+def _read_xml(path: str) -> _El:
+    parser = xml.parsers.expat.ParserCreate()
+    stack: list[_El] = []
+    root: list[_El] = []
+
+    def start(tag, attrs):
+        el = _El(tag, dict(attrs), parser.CurrentLineNumber)
+        (stack[-1].children if stack else root).append(el)
+        stack.append(el)
+
+    def end(tag):
+        stack.pop()
+
+    parser.StartElementHandler = start
+    parser.EndElementHandler = end
+    try:
+        with open(path, "rb") as f:
+            parser.ParseFile(f)
+    except xml.parsers.expat.ExpatError as e:
+        raise SceneFileError(f"{path}:{e.lineno}: malformed XML: "
+                             f"{xml.parsers.expat.errors.messages[e.code]}") from None
+    return root[0]
+
+
+# --------------------------------------------------------------------------------------
+# The plugin tree
+# --------------------------------------------------------------------------------------
+
+#: XML tags that create objects, and the category each belongs to.
+OBJECT_TAGS = ("scene", "sensor", "film", "sampler", "rfilter", "shape", "bsdf", "emitter",
+               "texture", "integrator", "medium", "phase", "volume", "field")
+_PROPERTY_TAGS = ("float", "integer", "boolean", "string", "rgb", "spectrum", "point",
+                  "vector", "transform")
+
+
+@dataclasses.dataclass
+class Prop:
+    """One property: `kind` is a property tag (`float`, `rgb`, ..., `transform`), `"ref"`
+    (`value` is the referenced id) or `"object"` (`value` is a `Plugin`)."""
+
+    kind: str
+    value: Any
+    loc: Loc
+
+
+@dataclasses.dataclass(eq=False)
+class Plugin:
+    """One object element: `<bsdf type="diffuse" id="...">` and what it contains."""
+
+    category: str  # the tag: "shape", "bsdf", ...
+    type: str  # the type attribute ("scene" for the root)
+    id: str | None
+    loc: Loc
+    version: tuple[int, ...]
+    props: dict[str, Prop] = dataclasses.field(default_factory=dict)
+    children: list[Prop] = dataclasses.field(default_factory=list)  # unnamed objects/refs
+    search: list[str] = dataclasses.field(default_factory=list, repr=False)  # for filenames
+
+    def describe(self) -> str:
+        return f"<{self.category} type='{self.type}'>"
+
+
+def to_snake_case(name: str) -> str:
+    """Mitsuba's camelCase → snake_case rule (`toWorld` → `to_world`, `intIOR` → `int_ior`)."""
+    out = []
+    i = 0
+    while i < len(name):
+        c = name[i]
+        if i > 0 and name[i - 1].islower() and c.isupper():
+            out.append("_" + c.lower())
+            while i + 1 < len(name) and name[i + 1].isupper():
+                i += 1
+                out.append(name[i].lower())
+        else:
+            out.append(c)
+        i += 1
+    return "".join(out)
+
+
+_VERSION = re.compile(r"^\s*(\d+)(?:\.(\d+))?(?:\.(\d+))?\s*$")
+
+
+def _parse_version(s: str, loc: Loc) -> tuple[int, int, int]:
+    m = _VERSION.match(s)
+    if not m:
+        raise fail(loc, f"invalid scene version {s!r}")
+    v = tuple(int(g or 0) for g in m.groups())
+    if not ((0, 5, 0) <= v < (4, 0, 0)):
+        raise fail(loc, f"scene version {s!r} is not supported (accepted: 0.5.x to 3.x)")
+    return v
+
+
+def _floats(s: str, loc: Loc, what: str) -> list[float]:
+    try:
+        vals = [float(t) for t in s.replace(",", " ").split()]
+    except ValueError:
+        raise fail(loc, f"{what}: could not parse numbers from {s!r}") from None
+    if not all(np.isfinite(vals)):
+        raise fail(loc, f"{what}: non-finite value in {s!r}")
+    return vals
+
+
+class _Parser:
+    def __init__(self, params: dict[str, str]):
+        # name -> [value, used]
+        self.params = {k: [v, False] for k, v in params.items()}
+        self.ids: dict[str, Plugin] = {}
+        self.refs: list[Prop] = []
+        self.files: list[str] = []
+
+    # ---- substitution ----------------------------------------------------------------
+
+    def subst(self, attrs: dict[str, str], loc: Loc) -> dict[str, str]:
+        out = {}
+        keys = sorted(self.params, key=len, reverse=True)
+        for a, value in attrs.items():
+            if "$" in value:
+                for k in keys:
+                    pat = re.compile(r"(?<!\\)\$" + re.escape(k))
+                    if pat.search(value):
+                        self.params[k][1] = True
+                        value = pat.sub(lambda _m, k=k: self.params[k][0], value)
+                m = re.search(r"(?<!\\)\$(\w*)", value)
+                if m:
+                    raise fail(loc, f"undefined parameter ${m.group(1)} in attribute {a}="
+                                    f"{attrs[a]!r} (define it with <default> or overrides)")
+                value = value.replace("\\$", "$")
+            out[a] = value
+        return out
+
+    # ---- files -----------------------------------------------------------------------
+
+    def parse_file(self, path: str, search: list[str], include_loc: Loc | None = None):
+        path = os.path.abspath(path)
+        if path in self.files and include_loc is not None:
+            raise fail(include_loc, f"<include> of {path} forms a cycle")
+        self.files.append(path)
+        root = _read_xml(path)
+        loc = Loc(path, root.line)
+        if root.tag not in OBJECT_TAGS:
+            raise fail(loc, f"root element <{root.tag}> is not a Mitsuba object")
+        attrs = self.subst(root.attrs, loc)
+        if "version" not in attrs:
+            raise fail(loc, f"missing version attribute in root element <{root.tag}>")
+        version = _parse_version(attrs["version"], loc)
+        search = [os.path.dirname(path)] + search
+        node = self._object(root, attrs, loc, version, search, is_root=True)
+        return node, search
+
+    def resolve_path(self, filename: str, search: list[str]) -> str:
+        if os.path.isabs(filename):
+            return filename
+        for d in search:
+            p = os.path.join(d, filename)
+            if os.path.exists(p):
+                return p
+        return os.path.join(search[0], filename)
+
+    # ---- elements --------------------------------------------------------------------
+
+    def _object(self, el: _El, attrs, loc, version, search, is_root=False) -> Plugin:
+        allowed = {"type", "id", "name"} | ({"version"} if is_root else set())
+        _check_attrs(el, attrs, loc, allowed, required=() if el.tag == "scene" else ("type",))
+        node = Plugin(el.tag, attrs.get("type", el.tag), attrs.get("id"), loc, version,
+                      search=search)
+        if node.id is not None:
+            if node.id in self.ids:
+                raise fail(loc, f"duplicate id {node.id!r} (first defined at "
+                                f"{self.ids[node.id].loc})")
+            self.ids[node.id] = node
+        for child in el.children:
+            self._child(node, child, version, search)
+        if node.category == "bsdf" and node.type == "diffuse" and \
+                "diffuse_reflectance" in node.props and "reflectance" not in node.props:
+            node.props["reflectance"] = node.props.pop("diffuse_reflectance")
+        return node
+
+    def _add(self, node: Plugin, name: str | None, prop: Prop):
+        if name is None:
+            node.children.append(prop)
+            return
+        if name in node.props:
+            raise fail(prop.loc, f"property {name!r} of {node.describe()} is specified twice "
+                                 f"(also at {node.props[name].loc})")
+        node.props[name] = prop
+
+    def _child(self, node: Plugin, el: _El, version, search):
+        loc = Loc(node.loc.file, el.line)
+        attrs = self.subst(el.attrs, loc)
+        tag = el.tag
+        raw_name = attrs.get("name")
+        name = None if raw_name is None else to_snake_case(raw_name)
+
+        if tag == "spectrum" and "type" in attrs:
+            tag = "texture"  # a spectrum plugin
+        if tag in OBJECT_TAGS:
+            if tag == "scene":
+                raise fail(loc, "<scene> can only be the root element")
+            child = self._object(el, attrs, loc, version, search)
+            self._add(node, name, Prop("object", child, loc))
+            return
+        if tag in ("default",):
+            _check_attrs(el, attrs, loc, {"name", "value"}, ("name", "value"))
+            if not attrs["name"]:
+                raise fail(loc, "<default>: name must be non-empty")
+            self.params.setdefault(attrs["name"], [attrs["value"], True])
+            return
+        if tag == "include":
+            _check_attrs(el, attrs, loc, {"filename", "name"}, ("filename",))
+            path = self.resolve_path(attrs["filename"], search)
+            if not os.path.isfile(path):
+                raise fail(loc, f"<include>: file {attrs['filename']!r} not found "
+                                f"(looked for {path})")
+            inc, _ = self.parse_file(path, search[1:], include_loc=loc)
+            if inc.category == "scene":
+                for k, p in inc.props.items():
+                    self._add(node, k, p)
+                node.children.extend(inc.children)
+            else:
+                self._add(node, name, Prop("object", inc, loc))
+            return
+        if tag == "ref":
+            _check_attrs(el, attrs, loc, {"id", "name"}, ("id",))
+            prop = Prop("ref", attrs["id"], loc)
+            self.refs.append(prop)
+            self._add(node, name, prop)
+            return
+        if tag == "alias":
+            _check_attrs(el, attrs, loc, {"id", "as"}, ("id", "as"))
+            if attrs["id"] not in self.ids:
+                raise fail(loc, f"<alias>: source id {attrs['id']!r} not found")
+            if attrs["as"] in self.ids:
+                raise fail(loc, f"<alias>: id {attrs['as']!r} already exists")
+            self.ids[attrs["as"]] = self.ids[attrs["id"]]
+            return
+        if tag == "path":
+            _check_attrs(el, attrs, loc, {"value"}, ("value",))
+            p = self.resolve_path(attrs["value"], search)
+            if not os.path.isdir(p):
+                raise fail(loc, f"<path>: folder {attrs['value']!r} not found")
+            search.insert(1, p)
+            return
+        if tag in ("lookat", "lookAt", "translate", "rotate", "scale", "matrix"):
+            raise fail(loc, f"<{tag}> can only appear inside a <transform>")
+        if tag not in _PROPERTY_TAGS:
+            extra = (" (Mitsuba 0.5's <srgb>/<blackbody> are not supported by Mitsuba 3 "
+                     "either: use <rgb>)") if tag in ("srgb", "blackbody") else ""
+            raise fail(loc, f"unsupported XML element <{tag}> in {node.describe()}{extra}")
+        if name is None:
+            raise fail(loc, f"<{tag}> needs a name attribute")
+        if tag != "transform":
+            for c in el.children:
+                raise fail(Loc(loc.file, c.line), f"<{c.tag}> cannot occur inside <{tag}>")
+        self._add(node, name, Prop(tag, self._value(tag, el, attrs, loc, name), loc))
+
+    def _value(self, tag: str, el: _El, attrs, loc: Loc, name: str):
+        what = f"<{tag} name='{name}'>"
+        if tag == "float":
+            _check_attrs(el, attrs, loc, {"name", "value"}, ("name", "value"))
+            try:
+                return float(attrs["value"])
+            except ValueError:
+                raise fail(loc, f"{what}: could not parse float {attrs['value']!r}") from None
+        if tag == "integer":
+            _check_attrs(el, attrs, loc, {"name", "value"}, ("name", "value"))
+            try:
+                return int(attrs["value"])
+            except ValueError:
+                raise fail(loc, f"{what}: could not parse integer {attrs['value']!r}") from None
+        if tag == "boolean":
+            _check_attrs(el, attrs, loc, {"name", "value"}, ("name", "value"))
+            v = attrs["value"].strip().lower()
+            if v not in ("true", "false"):
+                raise fail(loc, f"{what}: boolean must be 'true' or 'false', "
+                                f"got {attrs['value']!r}")
+            return v == "true"
+        if tag == "string":
+            _check_attrs(el, attrs, loc, {"name", "value"}, ("name", "value"))
+            return attrs["value"]
+        if tag == "rgb":
+            _check_attrs(el, attrs, loc, {"name", "value"}, ("name", "value"))
+            v = _floats(attrs["value"], loc, what)
+            if len(v) not in (1, 3):
+                raise fail(loc, f"{what}: needs 1 or 3 values, got {len(v)}")
+            return tuple(v * 3 if len(v) == 1 else v)
+        if tag == "spectrum":
+            _check_attrs(el, attrs, loc, {"name", "value", "filename"}, ("name",))
+            if "filename" in attrs or ":" in attrs.get("value", ""):
+                raise fail(loc, f"{what}: only a single uniform value is supported (a "
+                                "wavelength-dependent spectrum would need spectral "
+                                "rendering): use <rgb> or a named conductor 'material'")
+            v = _floats(attrs.get("value", ""), loc, what)
+            if len(v) != 1:
+                raise fail(loc, f"{what}: needs one value, got {len(v)}")
+            return (v[0],) * 3
+        if tag in ("point", "vector"):
+            return _xyz(el, attrs, loc, what, 0.0, {"name"}, required=True)
+        if tag == "transform":
+            _check_attrs(el, attrs, loc, {"name"}, ("name",))
+            m = np.eye(4)
+            for c in el.children:
+                cloc = Loc(loc.file, c.line)
+                m = _transform_op(c, self.subst(c.attrs, cloc), cloc) @ m
+            return m
+        raise AssertionError(tag)
+
+
+def _check_attrs(el: _El, attrs, loc: Loc, allowed, required=()):
+    for a in attrs:
+        if a not in allowed:
+            raise fail(loc, f"unexpected attribute {a!r} in <{el.tag}> "
+                            f"(allowed: {', '.join(sorted(allowed))})")
+    for a in required:
+        if a not in attrs:
+            raise fail(loc, f"missing required attribute {a!r} in <{el.tag}>")
+
+
+def _xyz(el, attrs, loc, what, default, extra_allowed, required=False) -> np.ndarray:
+    attrs = dict(attrs)
+    if "value" in attrs:
+        if any(c in attrs for c in "xyz"):
+            raise fail(loc, f"{what}: cannot mix 'value' and 'x'/'y'/'z'")
+        v = _floats(attrs.pop("value"), loc, what)
+        if len(v) not in (1, 3):
+            raise fail(loc, f"{what}: 'value' needs 1 or 3 numbers, got {len(v)}")
+        attrs.update(zip("xyz", [str(x) for x in (v * 3 if len(v) == 1 else v)]))
+    _check_attrs(el, attrs, loc, set("xyz") | extra_allowed,
+                 ("x", "y", "z") if required else ())
+    out = []
+    for c in "xyz":
+        out.append(_floats(attrs[c], loc, what)[0] if c in attrs else default)
+    return np.array(out, dtype=np.float64)
+
+
+def _coordinate_up(d: np.ndarray) -> np.ndarray:
+    """First tangent of Mitsuba's `coordinate_system(d)` (its up vector for lookat up=0)."""
+    sign = 1.0 if d[2] >= 0 else -1.0
+    a = -1.0 / (sign + d[2])
+    b = d[0] * d[1] * a
+    return np.array([1.0 + sign * d[0] * d[0] * a, sign * b, -sign * d[0]])
+
+
+def _transform_op(el: _El, attrs, loc: Loc) -> np.ndarray:
+    tag = "lookat" if el.tag == "lookAt" else el.tag
+    what = f"<{el.tag}>"
+    try:
+        if tag == "translate":
+            return T.translate(_xyz(el, attrs, loc, what, 0.0, set()))
+        if tag == "scale":
+            return T.scale(_xyz(el, attrs, loc, what, 1.0, set()))
+        if tag == "rotate":
+            rest = {k: v for k, v in attrs.items() if k != "angle"}
+            if "angle" not in attrs:
+                raise fail(loc, "<rotate>: missing required attribute 'angle'")
+            axis = _xyz(el, rest, loc, what, 0.0, set())
+            angle = _floats(attrs["angle"], loc, what)
+            if len(angle) != 1:
+                raise fail(loc, f"<rotate>: bad angle {attrs['angle']!r}")
+            n = np.linalg.norm(axis)
+            if n == 0:
+                raise fail(loc, "<rotate>: rotation axis cannot be zero")
+            if abs(n - 1.0) > 1e-6:
+                warn(loc, f"<rotate>: axis {axis.tolist()} is not unit length; jaxmis "
+                          "normalises it (Mitsuba 3 uses it as given, which also scales)")
+            return T.rotate(axis, angle[0])
+        if tag == "lookat":
+            _check_attrs(el, attrs, loc, {"origin", "target", "up"}, ("origin", "target"))
+            o, t = (np.array(_floats(attrs[k], loc, f"{what} {k}")) for k in ("origin", "target"))
+            u = np.array(_floats(attrs["up"], loc, f"{what} up")) if "up" in attrs else np.zeros(3)
+            for k, v in (("origin", o), ("target", t), ("up", u)):
+                if v.shape != (3,):
+                    raise fail(loc, f"<lookat>: {k} needs 3 numbers, got {v.size}")
+            if np.all(u == 0) and np.any(t != o):
+                u = _coordinate_up((t - o) / np.linalg.norm(t - o))
+            return T.look_at(o, t, u)
+        if tag == "matrix":
+            _check_attrs(el, attrs, loc, {"value"}, ("value",))
+            v = _floats(attrs["value"], loc, what)
+            if len(v) == 9:
+                m = np.eye(4)
+                m[:3, :3] = np.reshape(v, (3, 3))
+                v = m
+            elif len(v) != 16:
+                raise fail(loc, f"<matrix>: needs 9 or 16 values, got {len(v)}")
+            return T.matrix(v)
+    except SceneFileError:
+        raise
+    except ValueError as e:
+        raise fail(loc, f"invalid {what}: {e}") from None
+    raise fail(loc, f"unexpected <{el.tag}> inside <transform> (allowed: translate, rotate, "
+                    "scale, lookat, matrix)")
+
+
+@dataclasses.dataclass
+class ParsedFile:
+    root: Plugin
+    ids: dict[str, Plugin]
+    path: str
+
+    def deref(self, prop: Prop) -> Plugin:
+        """The plugin a `ref` or `object` property stands for."""
+        if prop.kind == "object":
+            return prop.value
+        return self.ids[prop.value]
+
+
+def parse_file(path, overrides: dict | None = None) -> ParsedFile:
+    """Parse a Mitsuba scene file into a `Plugin` tree.
+
+    `overrides` maps parameter names to values; they take precedence over `<default>`s.
+    An override the file never uses gives a `SceneFileWarning`.
+    """
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"scene file not found: {path}")
+    params = {}
+    for k, v in (overrides or {}).items():
+        params[str(k)] = str(v).lower() if isinstance(v, bool) else str(v)
+    p = _Parser(params)
+    root, _ = p.parse_file(path, [])
+    for ref in p.refs:
+        if ref.value not in p.ids:
+            known = ", ".join(sorted(p.ids)) or "none"
+            raise fail(ref.loc, f"<ref id={ref.value!r}>: no object with this id "
+                                f"(defined ids: {known})")
+    unused = [k for k, (v, used) in p.params.items() if not used]
+    if unused:
+        warnings.warn(f"{path}: overrides not used by the file: {', '.join(unused)}",
+                      SceneFileWarning, stacklevel=2)
+    return ParsedFile(root, p.ids, os.path.abspath(path))

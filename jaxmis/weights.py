@@ -1,0 +1,121 @@
+"""MIS weighting heuristics.
+
+Every function takes the densities of all $N$ techniques at the same points, `pdfs` with the
+technique axis last (any leading batch axes), and the per-technique sample counts `counts`
+($n_i$). They return weights of the same shape, summing to one over the technique axis wherever
+at least one density is positive. Where every density is zero the weights are zero (no technique
+can produce such a point, so no sample ever needs a weight there). Values and gradients stay
+finite for zero densities (double-`where`).
+"""
+
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Float
+
+
+def _safe_divide(num, den):
+    """num / den where den > 0, else 0 (for non-negative denominators such as densities)."""
+    ok = den > 0
+    return jnp.where(ok, num / jnp.where(ok, den, 1.0), 0.0)
+
+
+def _normalize(scores):
+    return _safe_divide(scores, jnp.sum(scores, axis=-1, keepdims=True))
+
+
+def balance(
+    pdfs: Float[ArrayLike, "... techniques"], counts: Float[ArrayLike, " techniques"]
+) -> Float[Array, "... techniques"]:
+    r"""Veach's balance heuristic $w_i = n_i p_i / \sum_k n_k p_k$."""
+    return _normalize(jnp.asarray(counts) * jnp.asarray(pdfs))
+
+
+def power(
+    pdfs: Float[ArrayLike, "... techniques"],
+    counts: Float[ArrayLike, " techniques"],
+    beta: float = 2.0,
+) -> Float[Array, "... techniques"]:
+    r"""Power heuristic $w_i = q_i^\beta / \sum_k q_k^\beta$ with $q_i = n_i p_i$.
+
+    $q$ is first divided by its maximum so that large densities do not overflow $q^\beta$.
+    """
+    q = jnp.asarray(counts) * jnp.asarray(pdfs)
+    q_max = jnp.max(q, axis=-1, keepdims=True)
+    ratio = _safe_divide(q, q_max)
+    pos = ratio > 0
+    scores = jnp.where(pos, jnp.where(pos, ratio, 1.0) ** beta, 0.0)
+    return _normalize(scores)
+
+
+def cutoff(
+    pdfs: Float[ArrayLike, "... techniques"],
+    counts: Float[ArrayLike, " techniques"],
+    c: float = 0.1,
+) -> Float[Array, "... techniques"]:
+    r"""Cutoff heuristic: balance among the techniques with $q_i \ge c\, q_{\max}$, others 0."""
+    q = jnp.asarray(counts) * jnp.asarray(pdfs)
+    q_max = jnp.max(q, axis=-1, keepdims=True)
+    return _normalize(jnp.where(q >= c * q_max, q, 0.0))
+
+
+def maximum(
+    pdfs: Float[ArrayLike, "... techniques"], counts: Float[ArrayLike, " techniques"]
+) -> Float[Array, "... techniques"]:
+    r"""Maximum heuristic: all weight on the technique with the largest $q_i$ (ties split)."""
+    q = jnp.asarray(counts) * jnp.asarray(pdfs)
+    q_max = jnp.max(q, axis=-1, keepdims=True)
+    return _normalize(jnp.where((q == q_max) & (q > 0), 1.0, 0.0))
+
+
+def best_technique(
+    pdfs: Float[ArrayLike, "... techniques"], best: int
+) -> Float[Array, "... techniques"]:
+    r"""All weight on technique `best` (the one whose own estimator has the lowest variance).
+
+    The other techniques' samples are discarded. Zero where `best` has zero density.
+    """
+    pdfs = jnp.asarray(pdfs)
+    one_hot = jnp.arange(pdfs.shape[-1]) == best
+    return jnp.where(one_hot & (pdfs[..., best : best + 1] > 0), 1.0, 0.0) * jnp.ones_like(pdfs)
+
+
+def optimal(
+    pdfs: Float[ArrayLike, "... techniques"],
+    f: Float[ArrayLike, "..."],
+    alpha: Float[ArrayLike, "... techniques"],
+    counts: Float[ArrayLike, " techniques"],
+) -> Float[Array, "... techniques"]:
+    r"""The optimal weights of Kondapaneni et al. (2019) for given $\alpha$:
+
+    $w_i = \alpha_i p_i / f + \frac{n_i p_i}{\sum_k n_k p_k}\,(1 - \sum_k \alpha_k p_k / f)$.
+
+    They may be negative and sum to one where $f \neq 0$. Where $f = 0$ the formula is
+    undefined and the balance weights are returned; estimators never need the weights there,
+    they use `optimal_contribution`, whose value $w_i f / p_i$ stays finite.
+    """
+    pdfs, f, alpha = jnp.asarray(pdfs), jnp.asarray(f), jnp.asarray(alpha)
+    bal = balance(pdfs, counts)
+    nonzero = (f != 0)[..., None]
+    ratio = jnp.where(nonzero, pdfs / jnp.where(nonzero, f[..., None], 1.0), 0.0)
+    fitted = jnp.sum(alpha * ratio, axis=-1, keepdims=True)
+    w = alpha * ratio + bal * (1.0 - fitted)
+    return jnp.where(nonzero, w, bal)
+
+
+def optimal_contribution(
+    pdfs: Float[ArrayLike, "... techniques"],
+    f: Float[ArrayLike, "..."],
+    alpha: Float[ArrayLike, "... techniques"],
+    counts: Float[ArrayLike, " techniques"],
+) -> Float[Array, "... techniques"]:
+    r"""$w_i^\circ f / (n_i p_i)$ for every technique $i$, written in control-variate form
+
+    $\alpha_i / n_i + (f - \sum_k \alpha_k p_k) / \sum_k n_k p_k$,
+
+    zero where $p_i = 0$ (technique $i$ cannot have produced the point).
+    """
+    pdfs, f, alpha = jnp.asarray(pdfs), jnp.asarray(f), jnp.asarray(alpha)
+    counts = jnp.asarray(counts)
+    mixture = jnp.sum(counts * pdfs, axis=-1, keepdims=True)
+    residual = f[..., None] - jnp.sum(alpha * pdfs, axis=-1, keepdims=True)
+    value = alpha / counts + _safe_divide(residual, mixture)
+    return jnp.where(pdfs > 0, value, 0.0)

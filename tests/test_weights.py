@@ -1,0 +1,98 @@
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from jax.test_util import check_grads
+
+from jaxmis import weights
+
+COUNTS = jnp.array([1.0, 2.0, 1.0])
+HEURISTICS = {
+    "balance": weights.balance,
+    "power": weights.power,
+    "power3": functools.partial(weights.power, beta=3.0),
+    "cutoff": weights.cutoff,
+    "maximum": weights.maximum,
+}
+
+
+def _pdfs(key, shape=(500, 3)):
+    p = jax.random.exponential(key, shape)
+    return p.at[::7, 1].set(0.0).at[::11, :].set(0.0)  # zero densities, and all-zero rows
+
+
+@pytest.mark.parametrize("name", HEURISTICS)
+def test_heuristics_sum_to_one_where_any_density_is_positive(name, key):
+    p = _pdfs(key)
+    w = HEURISTICS[name](p, COUNTS)
+    total = jnp.sum(w, axis=-1)
+    covered = jnp.any(p > 0, axis=-1)
+    assert jnp.all(jnp.isfinite(w))
+    np.testing.assert_allclose(total[covered], 1.0, atol=1e-12)
+    np.testing.assert_array_equal(total[~covered], 0.0)
+    assert jnp.all(jnp.where(p == 0, w, 0.0) == 0), "zero density must get zero weight"
+    assert jnp.all(w >= 0)
+
+
+def test_heuristic_values_against_definitions():
+    p = jnp.array([[1.0, 0.5, 0.2]])
+    q = COUNTS * p
+    np.testing.assert_allclose(weights.balance(p, COUNTS), q / q.sum())
+    np.testing.assert_allclose(weights.power(p, COUNTS, 2.0), q**2 / (q**2).sum())
+    # q = [1, 1, 0.2]: the maximum is tied; cutoff 0.5 drops the third technique
+    np.testing.assert_allclose(weights.maximum(p, COUNTS), [[0.5, 0.5, 0.0]])
+    np.testing.assert_allclose(weights.cutoff(p, COUNTS, 0.5), [[0.5, 0.5, 0.0]])
+    np.testing.assert_allclose(weights.cutoff(p, COUNTS, 0.1), q / q.sum())
+    np.testing.assert_allclose(weights.best_technique(p, 2), [[0.0, 0.0, 1.0]])
+
+
+def test_power_heuristic_does_not_overflow():
+    p = jnp.array([[1e200, 3e199, 0.0]])
+    w = weights.power(p, jnp.ones(3), 4.0)
+    np.testing.assert_allclose(w, [[1 / (1 + 0.3**4), 0.3**4 / (1 + 0.3**4), 0.0]])
+
+
+def test_optimal_weights_sum_to_one_and_may_be_negative(key):
+    k1, k2, k3 = jax.random.split(key, 3)
+    p = _pdfs(k1)
+    f = jax.random.normal(k2, p.shape[:-1]).at[::5].set(0.0)
+    alpha = 3.0 * jax.random.normal(k3, (3,))
+    w = weights.optimal(p, f, alpha, COUNTS)
+    assert jnp.all(jnp.isfinite(w))
+    mask = (f != 0) & jnp.any(p > 0, axis=-1)
+    np.testing.assert_allclose(jnp.sum(w, -1)[mask], 1.0, atol=1e-9)
+    assert jnp.any(w < 0), "random alpha should produce negative weights somewhere"
+    # where f == 0 the balance weights are reported
+    np.testing.assert_allclose(w[f == 0], weights.balance(p, COUNTS)[f == 0])
+
+
+def test_optimal_contribution_equals_weight_times_f_over_np(key):
+    k1, k2, k3 = jax.random.split(key, 3)
+    p = jax.random.exponential(k1, (200, 3)) + 0.1
+    f = jax.random.normal(k2, (200,)) + 2.0
+    alpha = jax.random.normal(k3, (3,))
+    w = weights.optimal(p, f, alpha, COUNTS)
+    np.testing.assert_allclose(
+        weights.optimal_contribution(p, f, alpha, COUNTS), w * f[:, None] / (COUNTS * p),
+        rtol=1e-9,
+    )
+    # alpha = 0 is the balance heuristic
+    np.testing.assert_allclose(weights.optimal(p, f, jnp.zeros(3), COUNTS), weights.balance(p, COUNTS))
+
+
+@pytest.mark.parametrize("name", ["balance", "power", "power3"])
+def test_gradients_are_finite_at_zero_densities(name):
+    fn = HEURISTICS[name]
+    p = jnp.array([[0.0, 1.0, 2.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    g = jax.jacobian(lambda p: fn(p, COUNTS))(p)
+    assert jnp.all(jnp.isfinite(g))
+
+
+def test_heuristic_gradients_match_finite_differences(key):
+    p = jax.random.exponential(key, (4, 3)) + 0.2
+    for name in ("balance", "power3"):
+        check_grads(lambda p: HEURISTICS[name](p, COUNTS)[:, 0], (p,), order=1, modes=["rev"])
+    f = jnp.array([1.0, 2.0, -0.5, 3.0])
+    check_grads(lambda a: weights.optimal(p, f, a, COUNTS), (jnp.array([0.3, -0.2, 0.5]),), order=1)
