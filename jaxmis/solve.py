@@ -118,8 +118,12 @@ def solve_alpha(
     rhs = b[..., None] if vector else b
     tol = default_rtol(A.dtype) if rtol is None else rtol
 
+    # Technique axes first, so that every entry is a contiguous batch array.
+    A_t = jnp.moveaxis(A, (-2, -1), (0, 1))[..., None]  # [N, N, ..., 1]: against the channels
+    rhs_t = jnp.moveaxis(rhs, -2, 0)
+
     def entry(i, k):
-        return A[..., i, k][..., None]  # broadcast against the channel axis
+        return A_t[i, k]
 
     diag = [entry(i, i) for i in range(n)]
     finite = jnp.all(jnp.isfinite(A), axis=(-2, -1)) & jnp.all(
@@ -141,7 +145,7 @@ def solve_alpha(
             off = m[i][j] - sum((lower[i][k] * lower[j][k] for k in range(j)), 0.0)
             lower[i][j] = jnp.where(ok, off / root, 0.0)
 
-    c = [rhs[..., i, :] * scale[i] for i in range(n)]
+    c = [rhs_t[i] * scale[i] for i in range(n)]
     y = [None] * n
     for j in range(n):
         acc = c[j] - sum((lower[j][k] * y[k] for k in range(j)), 0.0)
