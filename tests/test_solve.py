@@ -1,4 +1,5 @@
 import jax
+from jax.test_util import check_grads
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -69,7 +70,7 @@ def test_solve_is_differentiable():
     rng = np.random.default_rng(3)
     A = jnp.asarray(_psd(rng, 1, 3)[0])
     b = jnp.asarray(rng.normal(size=3))
-    jax.test_util.check_grads(lambda A, b: solve.solve_alpha(A, b).alpha, (A, b), order=1)
+    check_grads(lambda A, b: solve.solve_alpha(A, b).alpha, (A, b), order=1)
 
 
 def _samples(rng, counts, iterations=50):
