@@ -35,6 +35,20 @@ def _own(values, technique):
     return values[..., jnp.arange(technique.shape[0]), technique]
 
 
+def sample_factors(
+    pdfs: Float[ArrayLike, "... samples techniques"],
+    technique: Int[ArrayLike, " samples"],
+    counts: Float[ArrayLike, " techniques"],
+    weight_fn: WeightFn = _weights.balance,
+) -> Float[Array, "... samples"]:
+    r"""$w_t / (n_t p_t)$ at each sample, $t$ the technique that drew it (0 where $p_t = 0$):
+    the factor that multiplies $f$ in the multi-sample MIS estimator."""
+    pdfs = jnp.asarray(pdfs)
+    counts = jnp.asarray(counts, dtype=pdfs.dtype)
+    w = _own(weight_fn(pdfs, counts), technique)
+    return _weights._safe_divide(w, counts[jnp.asarray(technique)] * _own(pdfs, technique))
+
+
 def heuristic(
     pdfs: Float[ArrayLike, "... iterations samples techniques"],
     f: Float[ArrayLike, "... iterations samples"],
@@ -49,10 +63,7 @@ def heuristic(
     contributes nothing.
     """
     pdfs = jnp.asarray(pdfs)
-    counts = jnp.asarray(counts, dtype=pdfs.dtype)
-    w = _own(weight_fn(pdfs, counts), technique)
-    own_q = counts[jnp.asarray(technique)] * _own(pdfs, technique)
-    per_sample = _weights._safe_divide(w * jnp.asarray(f, dtype=pdfs.dtype), own_q)
+    per_sample = sample_factors(pdfs, technique, counts, weight_fn) * jnp.asarray(f, pdfs.dtype)
     return jnp.mean(jnp.sum(per_sample, axis=-1), axis=-1)
 
 

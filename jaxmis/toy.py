@@ -347,8 +347,16 @@ class Rule(NamedTuple):
     weights: Float[Array, " nodes"]
 
 
+Switches = Callable[[Array], Array]  # x [...] -> [..., K]; weights jump where one changes sign
+
+
 def quadrature_rule(
-    problem: Problem, *, order: int = 20, pieces: int = 16, spreads: tuple[float, ...] = SPREADS
+    problem: Problem,
+    *,
+    order: int = 20,
+    pieces: int = 16,
+    spreads: tuple[float, ...] = SPREADS,
+    switches: Switches | None = None,
 ) -> Rule:
     r"""Composite Gauss–Legendre rule of `order` nodes per interval.
 
@@ -356,24 +364,76 @@ def quadrature_rule(
     techniques) $\mu \pm s\sigma$ for $s$ in `spreads`, and the uniforms' ends (where the
     densities jump), clipped to the domain. Their number is fixed by the problem's shape, so
     the rule is jittable and differentiable in the parameters.
+
+    `switches` marks further discontinuities (of the cutoff and maximum weights, see
+    `heuristic_switches`): in every interval whose ends give a switch opposite signs, its root
+    is found by bisection and added as a breakpoint (without derivatives).
     """
     a, b = problem.domain[0], problem.domain[1]
-    s = jnp.asarray([-x for x in spreads if x] + list(spreads), dtype=problem.domain.dtype)
+    dtype = problem.domain.dtype
+    s = jnp.asarray([-x for x in spreads if x] + list(spreads), dtype=dtype)
     means = jnp.concatenate([problem.f_mean, problem.g_mean.ravel()])
     stds = jnp.concatenate([problem.f_std, problem.g_std.ravel()])
     points = jnp.concatenate(
         [
-            a + (b - a) * jnp.linspace(0.0, 1.0, pieces + 1, dtype=problem.domain.dtype),
+            a + (b - a) * jnp.linspace(0.0, 1.0, pieces + 1, dtype=dtype),
             (means[:, None] + stds[:, None] * s).ravel(),
             problem.u_low.ravel(),
             problem.u_high.ravel(),
         ]
     )
     points = jnp.sort(jnp.clip(points, a, b))
+    if switches is not None:
+        points = jnp.sort(jnp.concatenate([points, _switch_points(points, switches)]))
     t, w = np.polynomial.legendre.leggauss(order)
     lo, hi = points[:-1, None], points[1:, None]
     nodes = 0.5 * (lo + hi) + 0.5 * (hi - lo) * t
     return Rule(nodes.ravel(), (0.5 * (hi - lo) * w).ravel())
+
+
+def _switch_points(points, switches, steps=60):
+    """Per interval and switch: the bisected root where the ends differ in sign, else the
+    interval's midpoint."""
+    points = jax.lax.stop_gradient(points)
+    lo, hi = points[:-1], points[1:]
+    s_lo = switches(lo)
+    cross = s_lo * switches(hi) < 0
+    lo = jnp.broadcast_to(lo[:, None], cross.shape)
+    hi = jnp.broadcast_to(hi[:, None], cross.shape)
+    own = jnp.eye(cross.shape[-1], dtype=bool)
+
+    def bisect(_, bounds):
+        lo, hi = bounds
+        mid = 0.5 * (lo + hi)
+        s_mid = jnp.sum(jnp.where(own, switches(mid), 0.0), axis=-1)  # switch k at mid[:, k]
+        left = s_mid * s_lo < 0
+        return jnp.where(left, lo, mid), jnp.where(left, mid, hi)
+
+    lo, hi = jax.lax.fori_loop(0, steps, bisect, (lo, hi))
+    return jnp.where(cross, 0.5 * (lo + hi), 0.5 * (lo + hi)[:, :1]).ravel()
+
+
+def heuristic_switches(problem: Problem, name: str, *, c: float = 0.1) -> Switches | None:
+    r"""Where the `name` heuristic's weights jump: $q_i - c\,q_{\max}$ (cutoff),
+    $q_i - q_k$ for $i < k$ (maximum); None for the continuous ones."""
+    counts = jnp.asarray(problem.counts, dtype=problem.domain.dtype)
+    n = len(problem.counts)
+    if name == "cutoff":
+
+        def switches(x):
+            q = counts * problem.pdfs(x)
+            return q - c * jnp.max(q, axis=-1, keepdims=True)
+
+        return switches
+    if name == "maximum":
+        i, k = np.triu_indices(n, 1)
+
+        def switches(x):
+            q = counts * problem.pdfs(x)
+            return q[..., i] - q[..., k]
+
+        return switches
+    return None
 
 
 def _ratio(num, den):
@@ -462,9 +522,7 @@ def heuristic_weights(*, beta: float = 2.0, c: float = 0.1) -> dict[str, _est.We
     }
 
 
-def exact_variances(
-    problem: Problem, *, beta: float = 2.0, c: float = 0.1, rule: Rule | None = None
-) -> Exact:
+def exact_variances(problem: Problem, *, beta: float = 2.0, c: float = 0.1, order: int = 20) -> Exact:
     r"""$F$, the exact $\alpha$ and the variance of every weighting in `EXACT`.
 
     The best technique is the one with the lowest `technique_variances`; its variance is
@@ -473,18 +531,20 @@ def exact_variances(
     **Arguments:**
     - `problem`: the problem.
     - `beta`: power-heuristic exponent; `c`: cutoff threshold.
-    - `rule`: quadrature rule, `quadrature_rule(problem)` if None.
+    - `order`: Gauss–Legendre nodes per interval (`quadrature_rule`; cutoff and maximum use
+      rules refined at their switches).
 
     **Returns:** `Exact(integral, alpha, variance, technique_variance)`.
     """
-    rule = quadrature_rule(problem) if rule is None else rule
+    rule = quadrature_rule(problem, order=order)
     A, b = exact_system(problem, rule)
     alpha = _solve.solve_alpha(A, b)
     alone = technique_variances(problem, rule)
-    variance = {
-        name: mis_variance(problem, lambda p, f, fn=fn: fn(p, problem.counts), rule)
-        for name, fn in heuristic_weights(beta=beta, c=c).items()
-    }
+    variance = {}
+    for name, fn in heuristic_weights(beta=beta, c=c).items():
+        switches = heuristic_switches(problem, name, c=c)
+        own = rule if switches is None else quadrature_rule(problem, order=order, switches=switches)
+        variance[name] = mis_variance(problem, lambda p, f, fn=fn: fn(p, problem.counts), own)
     variance["best_technique"] = jnp.min(alone)
     variance["optimal"] = cv_variance(problem, alpha.alpha, rule)
     return Exact(integral(problem), alpha, variance, alone)

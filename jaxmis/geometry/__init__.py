@@ -2,32 +2,29 @@
 
 from .brute import brute_force_closest_hit as brute_force_closest_hit
 from .camera import PerspectiveCamera as PerspectiveCamera
-from .embree import Hits as Hits, RayTracer as RayTracer
-from .hits import (
-    SurfaceHit as SurfaceHit,
-    moller_trumbore as moller_trumbore,
-    sphere_hit as sphere_hit,
-    surface_hit as surface_hit,
-    triangle_hit as triangle_hit,
-)
-from .mesh import (
-    TriangleMesh as TriangleMesh,
-    cube as cube,
-    disk as disk,
-    load_mesh as load_mesh,
-    merge as merge,
-    rectangle as rectangle,
-)
-from .sphere import Spheres as Spheres, ray_sphere as ray_sphere, spheres_closest_hit as spheres_closest_hit
-from .transform import (
-    compose as compose,
-    identity as identity,
-    look_at as look_at,
-    matrix as matrix,
-    rotate as rotate,
-    scale as scale,
-    transform_normals as transform_normals,
-    transform_points as transform_points,
-    transform_vectors as transform_vectors,
-    translate as translate,
-)
+from .embree import Hits as Hits
+from .embree import RayTracer as RayTracer
+from .hits import SurfaceHit as SurfaceHit
+from .hits import moller_trumbore as moller_trumbore
+from .hits import sphere_hit as sphere_hit
+from .hits import surface_hit as surface_hit
+from .hits import triangle_hit as triangle_hit
+from .mesh import TriangleMesh as TriangleMesh
+from .mesh import cube as cube
+from .mesh import disk as disk
+from .mesh import load_mesh as load_mesh
+from .mesh import merge as merge
+from .mesh import rectangle as rectangle
+from .sphere import Spheres as Spheres
+from .sphere import ray_sphere as ray_sphere
+from .sphere import spheres_closest_hit as spheres_closest_hit
+from .transform import compose as compose
+from .transform import identity as identity
+from .transform import look_at as look_at
+from .transform import matrix as matrix
+from .transform import rotate as rotate
+from .transform import scale as scale
+from .transform import transform_normals as transform_normals
+from .transform import transform_points as transform_points
+from .transform import transform_vectors as transform_vectors
+from .transform import translate as translate

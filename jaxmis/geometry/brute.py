@@ -6,7 +6,8 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float, Int
 
-from .hits import _split, moller_trumbore
+from ._vec import split
+from .hits import moller_trumbore
 from .sphere import ray_sphere
 
 __all__ = ["brute_force_closest_hit"]
@@ -26,17 +27,17 @@ def brute_force_closest_hit(
     **Returns:** `(t, prim)`: `t` (`inf` on a miss) and the global primitive id (triangles
     `0..F-1`, spheres `F..F+S-1`, `-1` on a miss).
     """
-    o = tuple(x[:, None] for x in _split(origins))
-    d = tuple(x[:, None] for x in _split(dirs))
+    o = tuple(x[:, None] for x in split(origins))
+    d = tuple(x[:, None] for x in split(dirs))
     vertices, faces = jnp.asarray(vertices), jnp.asarray(faces)
     ts = []
     if faces.shape[0]:
-        p0, p1, p2 = (tuple(x[None] for x in _split(vertices[faces[:, i]])) for i in range(3))
+        p0, p1, p2 = (tuple(x[None] for x in split(vertices[faces[:, i]])) for i in range(3))
         t, u, v, det = moller_trumbore(p0, p1, p2, o, d)
         hit = (det != 0) & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0)
         ts.append(jnp.where(hit, t, jnp.inf))
     if jnp.shape(radii)[0]:
-        c = tuple(x[None] for x in _split(centers))
+        c = tuple(x[None] for x in split(centers))
         t, hit = ray_sphere(c, jnp.asarray(radii)[None], o, d)
         ts.append(jnp.where(hit, t, jnp.inf))
     if not ts:

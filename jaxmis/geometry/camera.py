@@ -9,8 +9,10 @@ top), column `i % width`.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
@@ -90,14 +92,8 @@ class PerspectiveCamera:
         """
         film = jnp.asarray(film)
         tan_x = math.tan(math.radians(self.x_fov) / 2)
-        tan_y = tan_x * self.height / self.width
-        x = (1 - 2 * film[:, 0]) * tan_x
-        y = (1 - 2 * film[:, 1]) * tan_y
-        m = jnp.asarray(self.to_world, film.dtype)
-        d = [m[i, 0] * x + m[i, 1] * y + m[i, 2] for i in range(3)]
-        inv = 1 / jnp.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
-        dirs = jnp.stack([c * inv for c in d], -1)
-        return jnp.broadcast_to(m[:3, 3], dirs.shape), dirs
+        tan_half = jnp.array([tan_x, tan_x * self.height / self.width], film.dtype)
+        return _film_rays(film, jnp.asarray(self.to_world, film.dtype), tan_half)
 
     def generate_rays(
         self, pixel_index: Int[ArrayLike, " K"], jitter: Float[ArrayLike, "K 2"]
@@ -107,8 +103,24 @@ class PerspectiveCamera:
 
         **Returns:** `(origins, dirs)`, `[K, 3]` each, `dirs` unit length.
         """
-        pixel_index, jitter = jnp.asarray(pixel_index), jnp.asarray(jitter)
-        col = (pixel_index % self.width).astype(jitter.dtype)
-        row = (pixel_index // self.width).astype(jitter.dtype)
-        film = jnp.stack([(col + jitter[:, 0]) / self.width, (row + jitter[:, 1]) / self.height], -1)
-        return self.film_rays(film)
+        jitter = jnp.asarray(jitter)
+        return self.film_rays(
+            _film_positions(jnp.asarray(pixel_index), jitter, self.width, self.height)
+        )
+
+
+@functools.partial(jax.jit, static_argnums=(2, 3))
+def _film_positions(pixel_index, jitter, width: int, height: int):
+    col = (pixel_index % width).astype(jitter.dtype)
+    row = (pixel_index // width).astype(jitter.dtype)
+    return jnp.stack([(col + jitter[:, 0]) / width, (row + jitter[:, 1]) / height], -1)
+
+
+@jax.jit
+def _film_rays(film, to_world, tan_half):
+    x = (1 - 2 * film[:, 0]) * tan_half[0]
+    y = (1 - 2 * film[:, 1]) * tan_half[1]
+    d = [to_world[i, 0] * x + to_world[i, 1] * y + to_world[i, 2] for i in range(3)]
+    inv = 1 / jnp.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+    dirs = jnp.stack([c * inv for c in d], -1)
+    return jnp.broadcast_to(to_world[:3, 3], dirs.shape), dirs

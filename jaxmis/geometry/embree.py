@@ -66,16 +66,18 @@ class RayTracer:
         self._scene = None
         if self.num_triangles:
             self._scene = rtcore_scene.EmbreeScene()
-            used = self.mesh.vertices[self.mesh.faces.reshape(-1)]
             mesh_construction.TriangleMesh(
                 self._scene,
                 np.ascontiguousarray(self.mesh.vertices, np.float32),
                 np.ascontiguousarray(self.mesh.faces, np.int32),
             )
-        else:
-            used = np.zeros((0, 3))
-        c, r = self.spheres.centers, self.spheres.radii[:, None]
-        coords = np.concatenate([np.abs(used).reshape(-1), np.abs(c + r).ravel(), np.abs(c - r).ravel()])
+        # largest absolute coordinate on any surface: sets the float32 error scale
+        coords = np.concatenate(
+            [
+                np.abs(self.mesh.vertices[self.mesh.faces.ravel()]).ravel(),
+                (np.abs(self.spheres.centers) + self.spheres.radii[:, None]).ravel(),
+            ]
+        )
         extent = float(coords.max()) if coords.size else 0.0
         #: Distance by which [`offset_origin`][] moves a point off its surface.
         self.epsilon = RELATIVE_EPSILON * (extent if extent > 0 else 1.0)
@@ -98,7 +100,9 @@ class RayTracer:
             raise ValueError(f"origins and dirs must both be [N, 3], got {o.shape}, {d.shape}")
         return o, d
 
-    def closest_hit(self, origins: Float[np.ndarray, "N 3"], dirs: Float[np.ndarray, "N 3"]) -> Hits:
+    def closest_hit(
+        self, origins: Float[np.ndarray, "N 3"], dirs: Float[np.ndarray, "N 3"]
+    ) -> Hits:
         """The nearest hit with `t > 0` for each ray."""
         o, d = self._rays(origins, dirs)
         t = np.full(len(o), np.inf)
@@ -153,7 +157,9 @@ class RayTracer:
 
     # -- surfaces and self-intersection -----------------------------------------------------
 
-    def normals(self, prim: Int[np.ndarray, " N"], points: Float[np.ndarray, "N 3"]) -> Float[np.ndarray, "N 3"]:
+    def normals(
+        self, prim: Int[np.ndarray, " N"], points: Float[np.ndarray, "N 3"]
+    ) -> Float[np.ndarray, "N 3"]:
         """Unit geometric normals at `points` on primitives `prim` (zero where `prim == -1`)."""
         prim = np.asarray(prim)
         n = np.zeros((len(prim), 3))
@@ -161,7 +167,9 @@ class RayTracer:
         n[tri] = self._face_normals[prim[tri]]
         sph = prim >= self.num_triangles
         k = prim[sph] - self.num_triangles
-        n[sph] = (np.asarray(points, np.float64)[sph] - self.spheres.centers[k]) / self.spheres.radii[k, None]
+        n[sph] = (
+            np.asarray(points, np.float64)[sph] - self.spheres.centers[k]
+        ) / self.spheres.radii[k, None]
         return n
 
     def offset_origin(

@@ -13,9 +13,11 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
+from ._vec import cross, dot, split, sub, unit
 from .sphere import ray_sphere
 
 __all__ = ["SurfaceHit", "moller_trumbore", "sphere_hit", "surface_hit", "triangle_hit"]
@@ -39,43 +41,20 @@ class SurfaceHit(NamedTuple):
     valid: Bool[Array, " K"]
 
 
-def _split(a):
-    a = jnp.asarray(a)
-    return a[..., 0], a[..., 1], a[..., 2]
-
-
-def _dot(a, b):
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
-def _cross(a, b):
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
-
-
-def _sub(a, b):
-    return tuple(x - y for x, y in zip(a, b))
-
-
-def _unit(a):
-    n2 = _dot(a, a)
-    inv = jnp.where(n2 > 0, 1.0 / jnp.sqrt(jnp.where(n2 > 0, n2, 1.0)), 0.0)
-    return tuple(x * inv for x in a)
-
-
 def moller_trumbore(p0, p1, p2, origin, direction):
     """Möller–Trumbore on component tuples `(x, y, z)` of broadcastable arrays.
 
     **Returns:** `(t, u, v, det)` with the point `o + t d = (1-u-v) p0 + u p1 + v p2`; where
     `det == 0` (ray parallel to the plane or degenerate triangle) `t, u, v` are 0.
     """
-    e1, e2 = _sub(p1, p0), _sub(p2, p0)
-    pvec = _cross(direction, e2)
-    det = _dot(e1, pvec)
+    e1, e2 = sub(p1, p0), sub(p2, p0)
+    pvec = cross(direction, e2)
+    det = dot(e1, pvec)
     inv = 1.0 / jnp.where(det == 0, 1.0, det)
     inv = jnp.where(det == 0, 0.0, inv)
-    tvec = _sub(origin, p0)
-    qvec = _cross(tvec, e1)
-    return _dot(e2, qvec) * inv, _dot(tvec, pvec) * inv, _dot(direction, qvec) * inv, det
+    tvec = sub(origin, p0)
+    qvec = cross(tvec, e1)
+    return dot(e2, qvec) * inv, dot(tvec, pvec) * inv, dot(direction, qvec) * inv, det
 
 
 def _assemble(o, d, t, n, u, v, valid) -> SurfaceHit:
@@ -90,9 +69,9 @@ def _triangle_parts(vertices, faces, face, o, d):
     vertices, faces, face = jnp.asarray(vertices), jnp.asarray(faces), jnp.asarray(face)
     ok = (face >= 0) & (face < faces.shape[0])
     tri = faces[jnp.clip(face, 0, faces.shape[0] - 1)]
-    p0, p1, p2 = (_split(vertices[tri[..., i]]) for i in range(3))
+    p0, p1, p2 = (split(vertices[tri[..., i]]) for i in range(3))
     t, u, v, det = moller_trumbore(p0, p1, p2, o, d)
-    n = _unit(_cross(_sub(p1, p0), _sub(p2, p0)))
+    n = unit(cross(sub(p1, p0), sub(p2, p0)))
     return t, n, u, v, ok & (det != 0)
 
 
@@ -100,13 +79,14 @@ def _sphere_parts(centers, radii, sphere, o, d):
     centers, radii, sphere = jnp.asarray(centers), jnp.asarray(radii), jnp.asarray(sphere)
     ok = (sphere >= 0) & (sphere < radii.shape[0])
     k = jnp.clip(sphere, 0, radii.shape[0] - 1)
-    c, r = _split(centers[k]), radii[k]
+    c, r = split(centers[k]), radii[k]
     t, hit = ray_sphere(c, r, o, d)
     n = tuple((oi + t * di - ci) / r for oi, di, ci in zip(o, d, c))
     zero = jnp.zeros_like(t)
     return t, n, zero, zero, ok & hit
 
 
+@jax.jit
 def triangle_hit(
     vertices: Float[ArrayLike, "V 3"],
     faces: Int[ArrayLike, "F 3"],
@@ -115,10 +95,11 @@ def triangle_hit(
     dirs: Float[ArrayLike, "K 3"],
 ) -> SurfaceHit:
     """Recompute hits of rays `origins + t dirs` on triangles `faces[face]`."""
-    o, d = _split(origins), _split(dirs)
+    o, d = split(origins), split(dirs)
     return _assemble(o, d, *_triangle_parts(vertices, faces, face, o, d))
 
 
+@jax.jit
 def sphere_hit(
     centers: Float[ArrayLike, "S 3"],
     radii: Float[ArrayLike, " S"],
@@ -127,10 +108,11 @@ def sphere_hit(
     dirs: Float[ArrayLike, "K 3"],
 ) -> SurfaceHit:
     """Recompute hits on spheres `sphere` (nearest root with `t > 0`)."""
-    o, d = _split(origins), _split(dirs)
+    o, d = split(origins), split(dirs)
     return _assemble(o, d, *_sphere_parts(centers, radii, sphere, o, d))
 
 
+@jax.jit
 def surface_hit(
     vertices: Float[ArrayLike, "V 3"],
     faces: Int[ArrayLike, "F 3"],
@@ -141,7 +123,7 @@ def surface_hit(
     dirs: Float[ArrayLike, "K 3"],
 ) -> SurfaceHit:
     """Recompute hits given global primitive ids (triangles first, then spheres; -1 = miss)."""
-    o, d = _split(origins), _split(dirs)
+    o, d = split(origins), split(dirs)
     prim = jnp.asarray(prim)
     nf, ns = jnp.shape(faces)[0], jnp.shape(radii)[0]
     parts = []

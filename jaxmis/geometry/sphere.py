@@ -12,6 +12,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
+from ._vec import dot
+
 __all__ = ["Spheres", "ray_sphere", "spheres_closest_hit"]
 
 
@@ -42,7 +44,7 @@ class Spheres:
         return 4 * np.pi * self.radii**2
 
 
-def _roots(f, d, r2, dot):
+def _roots(f, d, r2):
     """Coefficients of $a t^2 + 2 b t + c = 0$ for $|f + t d| = r$ and $b^2 - a c$, computed
     without cancellation (Ray Tracing Gems, ch. 7)."""
     a = dot(d, d)
@@ -51,10 +53,6 @@ def _roots(f, d, r2, dot):
     g = [fi - (b / a) * di for fi, di in zip(f, d)]
     disc = a * (r2 - dot(g, g))  # = b^2 - a c, without cancellation
     return a, b, c, disc
-
-
-def _dot_np(u, v):
-    return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
 
 
 def spheres_closest_hit(
@@ -75,7 +73,7 @@ def spheres_closest_hit(
     idx = np.full(n, -1, np.int32)
     for s, (cen, rad) in enumerate(zip(spheres.centers, spheres.radii)):
         f = o - cen[:, None]
-        a, b, c, disc = _roots(f, d, rad * rad, _dot_np)
+        a, b, c, disc = _roots(f, d, rad * rad)
         ok = disc >= 0
         q = -(b + np.copysign(np.sqrt(np.where(ok, disc, 0.0)), b))
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -100,7 +98,7 @@ def ray_sphere(center, radius, origin, direction) -> tuple[Array, Array]:
     False, so gradients stay finite) and the boolean hit mask.
     """
     f = tuple(o - c for o, c in zip(origin, center))
-    a, b, c, disc = _roots(f, direction, radius * radius, _dot_np)
+    a, b, c, disc = _roots(f, direction, radius * radius)
     ok = disc >= 0
     sq = jnp.sqrt(jnp.where(ok, disc, 1.0))
     q = -(b + jnp.where(b >= 0, sq, -sq))

@@ -174,7 +174,7 @@ def smith_g1(dist: int, au: Array, av: Array, v: Vec3, m: Vec3) -> Array:
     nz = (xy2 > 0) & (z2 > 0)
     tan2 = jnp.where(nz, xy2 / jnp.where(nz, z2, 1.0), 1.0)
     if dist == BECKMANN:
-        a = jax.lax.rsqrt(tan2)
+        a = 1.0 / jnp.sqrt(tan2)
         res = jnp.where(
             a >= 1.6, 1.0, (3.535 * a + 2.181 * a * a) / (1.0 + 2.276 * a + 2.577 * a * a)
         )
@@ -216,7 +216,7 @@ def sample_visible_normal(dist: int, au: Array, av: Array, wi: Vec3, ux: Array, 
     wp, _ = V.safe_normalize(Vec3(au * wi.x, av * wi.y, wi.z))
     st2 = wp.x * wp.x + wp.y * wp.y
     ok = st2 > 4.0 * jnp.finfo(wp.x.dtype).eps
-    inv_st = jnp.where(ok, jax.lax.rsqrt(jnp.where(ok, st2, 1.0)), 0.0)
+    inv_st = jnp.where(ok, 1.0 / jnp.sqrt(jnp.where(ok, st2, 1.0)), 0.0)
     cos_phi = jnp.where(ok, jnp.clip(wp.x * inv_st, -1.0, 1.0), 1.0)
     sin_phi = jnp.where(ok, jnp.clip(wp.y * inv_st, -1.0, 1.0), 0.0)
     sx, sy = _sample_visible_11(dist, wp.z, ux, uy)
@@ -237,10 +237,10 @@ def sample_full_normal(dist: int, au: Array, av: Array, ux: Array, uy: Array) ->
     alpha_2 = 1.0 / ((cos_phi / au) ** 2 + (sin_phi / av) ** 2)
     one_m = jnp.maximum(1.0 - ux, jnp.finfo(jnp.result_type(ux)).tiny)
     if dist == BECKMANN:
-        cos_t = jax.lax.rsqrt(1.0 - alpha_2 * jnp.log(one_m))
+        cos_t = 1.0 / jnp.sqrt(1.0 - alpha_2 * jnp.log(one_m))
     else:
         tan2 = alpha_2 * ux / one_m
-        cos_t = jax.lax.rsqrt(1.0 + tan2)
+        cos_t = 1.0 / jnp.sqrt(1.0 + tan2)
     sin_t = V.safe_sqrt(1.0 - cos_t * cos_t)
     return Vec3(cos_phi * sin_t, sin_phi * sin_t, cos_t)
 

@@ -28,7 +28,7 @@ configuration, `x` inside a sphere, light fully below the horizon for `parallel`
 - `spherical`: uniform in the subtended solid angle, $p = 1/\\Omega$: spherical rectangles
   (Ureña, Fajardo & King 2013), spherical triangles (Arvo 1995), cones for spheres.
 - `parallel`: the light polygon, clipped to the part above the tangent plane (precisely: to
-  `(y − x)·n ≥ δ` with `δ = horizon_eps · max_v |v − x|`, because the central projection of
+  `(y − x)·n ≥ δ` with `δ = horizon_eps · max_v |v − x|` (default 0.01), because the central projection of
   points on the horizon lies at infinity), is projected centrally from `x` onto the plane
   `(p − x)·n = 1` and sampled uniformly by area (fan of triangles around the vertex centroid,
   8 slots with masks); $p(\\omega) = 1/(A_\\parallel \\cos^3\\theta)$. Only for polygons:
@@ -348,13 +348,22 @@ def pdf_area(l: LightParams, x: Vec3, n: Vec3, w: Vec3, y: Vec3) -> Array:
 # ----------------------------------------------------------------------------------------
 
 
-def _unit_angle(a: Vec3, b: Vec3) -> Array:
-    """Angle between unit vectors, `acos` with a clipped argument."""
-    return jnp.arccos(jnp.clip(V.dot(a, b), -1.0, 1.0))
+def _vo_solid_angle(a: Vec3, b: Vec3, c: Vec3, triple: Array) -> Array:
+    """Van Oosterom–Strackee solid angle of the triangle with (unnormalised) vertex vectors
+    `a, b, c` seen from the origin, given `triple = a·(b×c)` computed from the edges (so
+    that it is accurate for small, distant triangles); the denominator has no cancellation."""
+    la, lb, lc = V.norm(a), V.norm(b), V.norm(c)
+    den = la * lb * lc + V.dot(a, b) * lc + V.dot(a, c) * lb + V.dot(b, c) * la
+    return 2.0 * V.atan2(jnp.abs(triple), den)
 
 
 def _rect_setup(l: LightParams, x: Vec3):
-    """Ureña et al. 2013 spherical-rectangle set-up in the rectangle's local frame."""
+    """Ureña et al. 2013 spherical-rectangle set-up in the rectangle's local frame.
+
+    The interior angles enter as `g_i - π/2 = -asin(c_i)` with `asin(c_i)` written as the
+    corner terms `atan(x y / (|z0| r))` of the classical rectangle solid-angle formula, so
+    `S = Σ g_i − 2π` has no cancellation for small or distant lights.
+    """
     xh, exl = V.safe_normalize(l.e1)
     yh, eyl = V.safe_normalize(l.e2)
     zh = V.cross(xh, yh)
@@ -365,20 +374,28 @@ def _rect_setup(l: LightParams, x: Vec3):
     z0 = jnp.where(flip, -z0, z0)
     x0, y0 = V.dot(d, xh), V.dot(d, yh)
     x1, y1 = x0 + exl, y0 + eyl
-    v00, v01 = Vec3(x0, y0, z0), Vec3(x0, y1, z0)
-    v10, v11 = Vec3(x1, y0, z0), Vec3(x1, y1, z0)
-    n0 = V.normalize(V.cross(v00, v10))
-    n1 = V.normalize(V.cross(v10, v11))
-    n2 = V.normalize(V.cross(v11, v01))
-    n3 = V.normalize(V.cross(v01, v00))
-    g0 = _unit_angle(V.neg(n0), n1)
-    g1 = _unit_angle(V.neg(n1), n2)
-    g2 = _unit_angle(V.neg(n2), n3)
-    g3 = _unit_angle(V.neg(n3), n0)
-    k = 2.0 * jnp.pi - g2 - g3
-    S = g0 + g1 - k
-    ok = (z0 < 0) & (S > 0)
-    return dict(xh=xh, yh=yh, zh=zh, x0=x0, y0=y0, x1=x1, y1=y1, z0=z0, b0=n0.z, b1=n2.z,
+    az = -z0
+    ok = az > 0
+    az_s = jnp.where(ok, az, 1.0)
+    z2 = z0 * z0
+
+    def corner(xa, ya):  # asin of the cosine term at one corner
+        return V.atan(xa * ya / (az_s * jnp.sqrt(xa * xa + ya * ya + z2)))
+
+    s00, s01 = corner(x0, y0), corner(x0, y1)
+    k = jnp.pi + s01 - s00
+    # S = s11 + s00 - s10 - s01 cancels badly for small lights in float32; use the sum of
+    # two Van Oosterom–Strackee triangles instead (same value, accurate)
+    a = d
+    b = V.add(a, l.e1)
+    c = V.add(b, l.e2)
+    dd = V.add(a, l.e2)
+    triple = V.dot(a, V.cross(l.e1, l.e2))
+    S = _vo_solid_angle(a, b, c, triple) + _vo_solid_angle(a, c, dd, triple)
+    ok = ok & (S > 0)
+    b0 = -y0 / jnp.sqrt(jnp.where(ok, z2 + y0 * y0, 1.0))
+    b1 = y1 / jnp.sqrt(jnp.where(ok, z2 + y1 * y1, 1.0))
+    return dict(xh=xh, yh=yh, zh=zh, x0=x0, y0=y0, x1=x1, y1=y1, z0=z0, b0=b0, b1=b1,
                 k=k, S=jnp.where(ok, S, 0.0), ok=ok)
 
 
@@ -387,14 +404,14 @@ def _rect_spherical(l: LightParams, x: Vec3, u1, u2):
     z0, x0, x1, y0, y1, b0, b1 = (q[s] for s in ("z0", "x0", "x1", "y0", "y1", "b0", "b1"))
     au = u1 * q["S"] + q["k"]
     fu = V.safe_div(jnp.cos(au) * b0 - b1, jnp.sin(au))
-    cu = jnp.where(fu > 0, 1.0, -1.0) * jax.lax.rsqrt(jnp.maximum(fu * fu + b0 * b0, 1e-30))
+    cu = jnp.where(fu > 0, 1.0, -1.0) / jnp.sqrt(jnp.maximum(fu * fu + b0 * b0, 1e-30))
     cu = jnp.clip(cu, -1.0, 1.0)
     xu = -V.safe_div(cu * z0, V.safe_sqrt(1.0 - cu * cu))
     xu = jnp.where(jnp.abs(cu) >= 1.0, jnp.where(cu > 0, x1, x0), xu)  # sqrt(1-cu^2) = 0
     xu = jnp.clip(xu, x0, x1)
     dd = jnp.sqrt(xu * xu + z0 * z0)
-    h0 = y0 * jax.lax.rsqrt(jnp.maximum(dd * dd + y0 * y0, 1e-30))
-    h1 = y1 * jax.lax.rsqrt(jnp.maximum(dd * dd + y1 * y1, 1e-30))
+    h0 = y0 / jnp.sqrt(jnp.maximum(dd * dd + y0 * y0, 1e-30))
+    h1 = y1 / jnp.sqrt(jnp.maximum(dd * dd + y1 * y1, 1e-30))
     hv = h0 + u2 * (h1 - h0)
     hv2 = hv * hv
     eps = jnp.finfo(hv.dtype).eps
@@ -410,11 +427,10 @@ def _rect_solid_angle(l, x):
 
 
 def _tri_setup(l: LightParams, x: Vec3):
-    A = V.normalize(V.sub(l.p0, x))
-    B = V.normalize(V.sub(V.add(l.p0, l.e1), x))
-    C = V.normalize(V.sub(V.add(l.p0, l.e2), x))
-    trip = jnp.abs(V.dot(A, V.cross(B, C)))
-    omega = 2.0 * jnp.arctan2(trip, 1.0 + V.dot(A, B) + V.dot(B, C) + V.dot(C, A))
+    a = V.sub(l.p0, x)
+    b, c = V.add(a, l.e1), V.add(a, l.e2)
+    omega = _vo_solid_angle(a, b, c, V.dot(a, V.cross(l.e1, l.e2)))
+    A, B, C = V.normalize(a), V.normalize(b), V.normalize(c)
     ok = omega > 0
     return A, B, C, jnp.where(ok, omega, 0.0), ok
 
@@ -425,10 +441,9 @@ def _tri_solid_angle(l, x):
 
 def _tri_spherical(l: LightParams, x: Vec3, u1, u2):
     A, B, C, omega, ok = _tri_setup(l, x)
-    nab = V.normalize(V.cross(A, B))
-    nac = V.normalize(V.cross(A, C))
-    alpha = _unit_angle(nab, nac)
+    # angle at A between the arcs AB and AC: atan2(|(AxB)x(AxC)|, (AxB).(AxC))
     cos_c = V.dot(A, B)
+    alpha = V.atan2(jnp.abs(V.dot(A, V.cross(B, C))), V.dot(B, C) - cos_c * V.dot(A, C))
     s, t = jnp.sin(u1 * omega - alpha), jnp.cos(u1 * omega - alpha)
     sa, ca = jnp.sin(alpha), jnp.cos(alpha)
     uu = t - ca
@@ -503,7 +518,7 @@ def pdf_spherical(l: LightParams, x: Vec3, n: Vec3, w: Vec3, y: Vec3) -> Array:
 # Parallel-plane (projected) sampling
 # ----------------------------------------------------------------------------------------
 
-HORIZON_EPS = 1e-4
+HORIZON_EPS = 1e-2
 _NSLOT = 8
 
 

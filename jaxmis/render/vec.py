@@ -144,3 +144,62 @@ def rgb_add(a: RGB, b: RGB) -> RGB:
 def luminance(c: RGB) -> Array:
     """Rec. 709 luminance (Mitsuba's `luminance` for RGB)."""
     return 0.2126 * c.r + 0.7152 * c.g + 0.0722 * c.b
+
+
+# ----------------------------------------------------------------------------------------
+# Fast inverse trigonometry: XLA's CPU atan/atan2/acos cost ~40-50 ms per 1M floats (about
+# 50x an add), these polynomial versions (Cephes `atanf` for float32, Cephes `atan`'s
+# rational approximation for float64) cost a few ms and are accurate to about 1 ulp.
+# ----------------------------------------------------------------------------------------
+
+_ATAN_P64 = (-8.750608600031904122785e-1, -1.615753718733365076637e1,
+             -7.500855792314704667340e1, -1.228866684490136173410e2,
+             -6.485021904942025371773e1)
+_ATAN_Q64 = (2.485846490142306297962e1, 1.650270098316988542046e2,
+             4.328810604912902668951e2, 4.853903996359136964868e2,
+             1.945506571482613964425e2)
+
+
+def _atan_unit(t: Array) -> Array:
+    """`atan(t)` for `t` in `[0, 1]`."""
+    if t.dtype == jnp.float64:
+        red = t > 0.66
+        x = jnp.where(red, (t - 1.0) / (t + 1.0), t)
+        z = x * x
+        p = _ATAN_P64[0]
+        for c in _ATAN_P64[1:]:
+            p = p * z + c
+        q = z + _ATAN_Q64[0]
+        for c in _ATAN_Q64[1:]:
+            q = q * z + c
+        r = x + x * (z * p / q)
+        return jnp.where(red, 0.25 * np.pi + (r + 0.5 * 6.123233995736765886130e-17), r)
+    red = t > 0.4142135623730950
+    x = jnp.where(red, (t - 1.0) / (t + 1.0), t)
+    z = x * x
+    r = (((8.05374449538e-2 * z - 1.38776856032e-1) * z + 1.99777106478e-1) * z
+         - 3.33329491539e-1) * z * x + x
+    return jnp.where(red, 0.25 * np.pi + r, r)
+
+
+def atan2(y: Array, x: Array) -> Array:
+    """Fast `arctan2(y, x)` (branch-free; 0 at the origin with a zero gradient)."""
+    y, x = jnp.broadcast_arrays(y, x)
+    ax, ay = jnp.abs(x), jnp.abs(y)
+    swap = ay > ax
+    t = safe_div(jnp.where(swap, ax, ay), jnp.where(swap, ay, ax))
+    r = _atan_unit(t)
+    r = jnp.where(swap, 0.5 * np.pi - r, r)
+    r = jnp.where(x < 0, np.pi - r, r)
+    return jnp.where(y < 0, -r, r)
+
+
+def atan(x: Array) -> Array:
+    """Fast `arctan(x)`."""
+    return atan2(x, jnp.ones_like(x))
+
+
+def acos(c: Array) -> Array:
+    """Fast `arccos(c)` for `c` in `[-1, 1]` (clipped)."""
+    c = jnp.clip(c, -1.0, 1.0)
+    return atan2(safe_sqrt((1.0 - c) * (1.0 + c)), c)

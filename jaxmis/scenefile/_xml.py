@@ -15,6 +15,7 @@ Differences from Mitsuba 3's own parser, all in the lenient direction:
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import os
 import re
 import warnings
@@ -102,6 +103,9 @@ _PROPERTY_TAGS = ("float", "integer", "boolean", "string", "rgb", "spectrum", "p
                   "vector", "transform")
 
 
+_SEQ = itertools.count()
+
+
 @dataclasses.dataclass
 class Prop:
     """One property: `kind` is a property tag (`float`, `rgb`, ..., `transform`), `"ref"`
@@ -110,6 +114,7 @@ class Prop:
     kind: str
     value: Any
     loc: Loc
+    seq: int = dataclasses.field(default_factory=lambda: next(_SEQ), compare=False)
 
 
 @dataclasses.dataclass(eq=False)

@@ -1,0 +1,253 @@
+r"""Direct illumination: the jitted kernels between the Embree passes.
+
+One *pass* draws, for every pixel, one camera sample and one sample of each technique. Embree
+(numpy) finds which primitive each ray hits; the kernels here recompute every hit from the
+primitive's parameters in JAX, so a pass is differentiable with respect to the scene arrays
+(materials, lights, vertices) for fixed intersections:
+
+1. `shade`: camera hit, its material and directly visible emission; one direction per
+   technique slot (BSDF sampling, or a light selected and sampled by a light technique).
+2. Embree: closest hits of the BSDF rays, occlusion of the light samples.
+3. `evaluate`: the integrand $f = L_e\,f_r\,|\cos\theta|\,V$ of every sample and the density
+   of *every* technique at it (what MIS needs), `pdfs[k, s, i]`, `f[k, s, c]`.
+
+Technique densities follow the first-hit convention of pbrt and Mitsuba: a light technique's
+density at a direction is that of the light the direction reaches (for light samples: the
+sampled light; for BSDF samples: the emitter the ray hits), times its selection probability.
+Shading uses the geometric normal (flat shading).
+"""
+
+import dataclasses
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import Array
+
+from ..geometry import surface_hit
+from . import bsdf as B
+from . import lights as L
+from . import vec as V
+from .frame import frame_from_normal, to_local, to_world
+from .vec import RGB, Vec3
+
+BSDF = "bsdf"
+TECHNIQUES = (BSDF,) + L.TECHNIQUES
+LIGHT_SELECTIONS = ("uniform", "power", "all")
+RANDOMS_PER_SLOT = 3
+
+
+@dataclasses.dataclass(frozen=True)
+class TechniqueSet:
+    """The sampling techniques of one render, one sample of each per pass.
+
+    `names[i]` is 'bsdf' or a light technique; `lights[i]` is the light a technique is bound
+    to under light selection 'all' (one technique per light), else None (the light is picked
+    by the selection pmf).
+    """
+
+    names: tuple[str, ...]
+    lights: tuple[int | None, ...]
+
+    @staticmethod
+    def build(names, light_selection: str, num_lights: int) -> "TechniqueSet":
+        names = tuple(names)
+        unknown = [t for t in names if t not in TECHNIQUES]
+        if unknown or not names:
+            raise ValueError(f"techniques: unknown {unknown or names}; expected some of "
+                             f"{', '.join(TECHNIQUES)}")
+        if len(set(names)) != len(names):
+            raise ValueError(f"techniques: each technique at most once, got {names}")
+        if light_selection not in LIGHT_SELECTIONS:
+            raise ValueError(f"light selection {light_selection!r}: expected one of "
+                             f"{', '.join(LIGHT_SELECTIONS)}")
+        slots, bound = [], []
+        for t in names:
+            if t != BSDF and light_selection == "all":
+                slots += [t] * num_lights
+                bound += list(range(num_lights))
+            else:
+                slots.append(t)
+                bound.append(None)
+        return TechniqueSet(tuple(slots), tuple(bound))
+
+    @property
+    def labels(self) -> tuple[str, ...]:
+        return tuple(n if b is None else f"{n}[{b}]" for n, b in zip(self.names, self.lights))
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+
+class SceneArrays(NamedTuple):
+    """Everything the kernels read about the scene (a pytree; floats are differentiable)."""
+
+    vertices: Array  # [V, 3]
+    faces: Array  # [F, 3] int
+    centers: Array  # [S, 3]
+    radii: Array  # [S]
+    prim_material: Array  # [F + S] int
+    prim_light: Array  # [F + S] int, -1 for non-emitters
+    materials: B.MaterialParams  # [M]
+    lights: L.LightParams  # [L]
+    selection: Array  # [L] light-selection pmf
+
+
+class Shading(NamedTuple):
+    """Output of `shade` for K pixels and S technique slots."""
+
+    valid: Array  # [K] camera ray hit a surface
+    x: Vec3  # shading point
+    n: Vec3  # geometric normal
+    wi: Vec3  # toward the camera, local frame
+    material: Array  # [K] material id at the camera hit
+    emission: RGB  # directly visible emission
+    origin: Vec3  # shading point offset for rays toward the upper side
+    directions: tuple[Vec3, ...]  # [S] sampled directions (world)
+    light: tuple[Array, ...]  # [S] sampled light per light slot (-1 for BSDF slots)
+    light_point: tuple[Vec3, ...]  # [S] sampled light points
+    light_dist: tuple[Array, ...]  # [S]
+    ok: tuple[Array, ...]  # [S] the sample exists (pdf > 0)
+
+
+def _v3(a) -> Vec3:
+    return Vec3(a[:, 0], a[:, 1], a[:, 2])
+
+
+def _stack(v: Vec3) -> Array:
+    return jnp.stack(v, axis=-1)
+
+
+def _gather_lights(scene: SceneArrays, idx) -> L.LightParams:
+    p = scene.lights
+    take = lambda a: a[idx]  # noqa: E731
+    return dataclasses.replace(
+        p, kind=take(p.kind), p0=jax.tree.map(take, p.p0), e1=jax.tree.map(take, p.e1),
+        e2=jax.tree.map(take, p.e2), radius=take(p.radius), radiance=jax.tree.map(take, p.radiance))
+
+
+def _gather_materials(scene: SceneArrays, ids) -> B.MaterialParams:
+    return B.MaterialTable(scene.materials).gather(ids)
+
+
+def _offset(x: Vec3, n: Vec3, w: Vec3, eps) -> Vec3:
+    side = jnp.where(V.dot(n, w) < 0, -eps, eps)
+    return V.madd(x, n, side)
+
+
+def _surface(scene: SceneArrays, prim, origins: Vec3, dirs: Vec3):
+    hit = surface_hit(scene.vertices, scene.faces, scene.centers, scene.radii, prim,
+                      _stack(origins), _stack(dirs))
+    return hit.valid & (prim >= 0), _v3(hit.p), _v3(hit.n)
+
+
+def _prim_lookup(table, prim):
+    return jnp.where(prim >= 0, table[jnp.maximum(prim, 0)], -1)
+
+
+def _emission(scene: SceneArrays, light, w: Vec3, y: Vec3, valid) -> RGB:
+    le = L.emitted(_gather_lights(scene, jnp.maximum(light, 0)), w, y)
+    return V.select(valid & (light >= 0), le, RGB(*(jnp.zeros_like(c) for c in le)))
+
+
+def shade(scene: SceneArrays, techniques: TechniqueSet, eps: float, origins: Vec3, dirs: Vec3,
+          prim, u) -> Shading:
+    """Camera hits and one sampled direction per technique slot; `u` is `[K, 3 S]`."""
+    valid, x, n = _surface(scene, prim, origins, dirs)
+    w_cam = V.neg(dirs)
+    emission = _emission(scene, _prim_lookup(scene.prim_light, prim), dirs, x, valid)
+    frame = frame_from_normal(n)
+    wi = to_local(frame, w_cam)
+    material_id = _prim_lookup(scene.prim_material, prim).clip(0)
+    material = _gather_materials(scene, material_id)
+    zero = jnp.zeros_like(x.x)
+    directions, light, points, dists, oks = [], [], [], [], []
+    for s, (name, bound) in enumerate(zip(techniques.names, techniques.lights)):
+        u0, u1, u2 = (u[:, RANDOMS_PER_SLOT * s + i] for i in range(RANDOMS_PER_SLOT))
+        if name == BSDF:
+            wo, pdf = B.sample(material, wi, u0, (u1, u2))
+            directions.append(to_world(frame, wo))
+            light.append(jnp.full(prim.shape, -1, jnp.int32))
+            points.append(Vec3(zero, zero, zero))
+            dists.append(zero)
+            oks.append(valid & (pdf > 0))
+            continue
+        if bound is None:
+            idx, _, _ = L.select_light(scene.selection, u0)
+        else:
+            idx = jnp.full(prim.shape, bound, jnp.int32)
+        ls = L.sample(name, _gather_lights(scene, idx), x, n, u1, u2)
+        directions.append(ls.w)
+        light.append(idx)
+        points.append(ls.y)
+        dists.append(ls.dist)
+        oks.append(valid & (ls.pdf > 0))
+    origin = _offset(x, n, w_cam, eps)
+    return Shading(valid, x, n, wi, material_id, emission, origin, tuple(directions), tuple(light),
+                   tuple(points), tuple(dists), tuple(oks))
+
+
+def rays_of(sh: Shading, techniques: TechniqueSet, eps: float) -> tuple[Array, Array, Array]:
+    """Origins, directions and far limits of each slot's ray, `[S, K, 3]`, `[S, K]`."""
+    origins, dirs, tmax = [], [], []
+    for s, name in enumerate(techniques.names):
+        w = sh.directions[s]
+        origins.append(_stack(_offset(sh.x, sh.n, w, eps)))
+        dirs.append(_stack(w))
+        far = jnp.inf if name == BSDF else jnp.maximum(sh.light_dist[s] - 2 * eps, 0.0)
+        tmax.append(jnp.broadcast_to(far, sh.x.x.shape))
+    return jnp.stack(origins), jnp.stack(dirs), jnp.stack(tmax)
+
+
+class Evaluation(NamedTuple):
+    f: Array  # [K, S, 3]
+    pdfs: Array  # [K, S, N]
+    bad: Array  # [K] samples with non-finite values (dropped from the estimate)
+
+
+def _light_pdf(scene, name, light, x, n, w, y):
+    return L.pdf(name, _gather_lights(scene, jnp.maximum(light, 0)), x, n, w, y)
+
+
+def evaluate(scene: SceneArrays, techniques: TechniqueSet, sh: Shading, hit_prim, visible,
+             eps: float) -> Evaluation:
+    """Integrand and every technique's density at each slot's sample.
+
+    `hit_prim[s]` `[S, K]`: closest primitive of slot `s`'s ray (used for BSDF slots);
+    `visible[s]`: slot `s`'s light sample is unoccluded (used for light slots).
+    """
+    frame = frame_from_normal(sh.n)
+    material = _gather_materials(scene, sh.material)
+    fs, pdf_rows = [], []
+    for s, name in enumerate(techniques.names):
+        w = sh.directions[s]
+        if name == BSDF:
+            origin = _offset(sh.x, sh.n, w, eps)
+            hit, y, _ = _surface(scene, hit_prim[s], origin, w)
+            light = jnp.where(hit & sh.ok[s], _prim_lookup(scene.prim_light, hit_prim[s]), -1)
+            seen = light >= 0
+        else:
+            light, y = sh.light[s], sh.light_point[s]
+            seen = sh.ok[s] & visible[s]
+        radiance = _emission(scene, light, w, y, seen)
+        value, p_bsdf = B.eval_pdf(material, sh.wi, to_local(frame, w))
+        fs.append(jnp.stack(V.rgb_mul(radiance, value), axis=-1))
+        row = []
+        for name_j, bound_j in zip(techniques.names, techniques.lights):
+            if name_j == BSDF:
+                row.append(p_bsdf)
+                continue
+            density = _light_pdf(scene, name_j, light, sh.x, sh.n, w, y)
+            if bound_j is None:
+                weight = scene.selection[jnp.maximum(light, 0)]
+            else:
+                weight = (light == bound_j).astype(density.dtype)
+            row.append(jnp.where(light >= 0, weight * density, 0.0))
+        pdf_rows.append(jnp.stack(row, axis=-1) * sh.ok[s][:, None])
+    f = jnp.stack(fs, axis=1) * sh.valid[:, None, None]
+    pdfs = jnp.stack(pdf_rows, axis=1) * sh.valid[:, None, None]
+    good = jnp.all(jnp.isfinite(f), axis=-1) & jnp.all(jnp.isfinite(pdfs), axis=-1)
+    f = jnp.where(good[..., None], f, 0.0)
+    pdfs = jnp.where(good[..., None], pdfs, 0.0)
+    return Evaluation(f, pdfs, jnp.sum(~good, axis=-1))
