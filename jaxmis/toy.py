@@ -671,3 +671,59 @@ def empirical_study(
         name: _moments(np.concatenate([p[name] for p in parts])[:repetitions], iterations, truth)
         for name in METHODS
     }
+
+
+def report(
+    data: Mapping[str, Any],
+    *,
+    seed: int = 0,
+    repetitions: int = 10000,
+    iterations: int = 32,
+    beta: float = 2.0,
+    c: float = 0.1,
+    update: int = 1,
+    ridge: float = 1.0,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """The `jaxmis toy` result for a problem description (needs x64 enabled).
+
+    **Arguments:**
+    - `data`: the problem's JSON object (`parse_problem`).
+    - `seed`: seed of `jax.random.key` for `empirical_study`. Others: see `empirical_study`.
+
+    **Returns:** a JSON-ready dict: `problem` (= `data`), `integral`, `alpha`, `alpha_status`,
+    `best_technique` (its name), `variance` (exact, keys `EXACT`), `technique_variance`,
+    `quadrature_change` (largest relative change of a variance when the Gauss–Legendre order
+    doubles) and `empirical` (keys `METHODS`).
+    """
+    problem = parse_problem(data)
+    exact = exact_variances(problem, beta=beta, c=c)
+    finer = exact_variances(problem, beta=beta, c=c, order=40)
+    changes = [
+        abs(float(finer.variance[k]) / float(v) - 1.0)
+        for k, v in exact.variance.items()
+        if np.isfinite(float(v)) and float(v) > 0
+    ]
+    empirical = empirical_study(
+        problem,
+        jax.random.key(seed),
+        repetitions,
+        iterations=iterations,
+        beta=beta,
+        c=c,
+        update=update,
+        ridge=ridge,
+        exact=exact,
+        progress=progress,
+    )
+    return {
+        "problem": dict(data),
+        "integral": float(exact.integral),
+        "alpha": np.asarray(exact.alpha.alpha).tolist(),
+        "alpha_status": _solve.SolveStatus(int(exact.alpha.status)).name,
+        "best_technique": problem.names[int(jnp.argmin(exact.technique_variance))],
+        "variance": {k: float(v) for k, v in exact.variance.items()},
+        "technique_variance": dict(zip(problem.names, map(float, exact.technique_variance))),
+        "quadrature_change": max(changes, default=0.0),
+        "empirical": empirical,
+    }

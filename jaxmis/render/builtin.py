@@ -115,7 +115,7 @@ def tilted(width: int = 256, height: int = 256, spp: int = 16) -> Scene:
     """A large rectangle light close above diffuse surfaces of many orientations.
 
     Light: a 4.4 × 3.2 rectangle (x ∈ [-2.2, 2.2], z ∈ [-1.6, 1.6]) at y = 1.8 facing down,
-    radiance (4, 3.8, 3.4). Below it, on a diffuse floor (y = 0, 12 × 12, reflectance 0.5) in
+    radiance (4, 3.8, 3.4). Below it, on a diffuse floor (y = 0, 16 × 16, reflectance 0.5) in
     front of a back wall (z = -3, 0.5): five diffuse cubes of half size 0.22-0.3 (axis-aligned
     but turned, resting on an edge, on a corner, tilted, and a pillar whose top is 0.12 below
     the light) and five two-sided diffuse panels standing at 90° (perpendicular to the light),
@@ -127,8 +127,8 @@ def tilted(width: int = 256, height: int = 256, spp: int = 16) -> Scene:
     ly = _TILTED_LIGHT_Y
     corner_up = rotate((-1.0, 0.0, 1.0), np.degrees(np.arccos(1 / np.sqrt(3))))  # (1,1,1) -> +y
     shapes = [
-        _rect("floor", diffuse(0.5), scale(6.0), rotate(_X, -90.0)),
-        _rect("backwall", diffuse(0.5), scale((6.0, 3.0, 1.0)), translate((0.0, 3.0, -3.0))),
+        _rect("floor", diffuse(0.5), scale(8.0), rotate(_X, -90.0)),
+        _rect("backwall", diffuse(0.5), scale((8.0, 3.0, 1.0)), translate((0.0, 3.0, -3.0))),
         _resting("cube_flat", grey, scale(0.3), rotate(_Y, 20.0), translate((-1.55, 0.0, 0.75))),
         _resting("cube_edge", warm, scale(0.28), rotate(_Z, 45.0), rotate(_Y, -30.0),
                  translate((-0.55, 0.0, 1.1))),
@@ -165,7 +165,7 @@ _ROOM_SPHERES = (
     ((2.7, 3.3, -2.7), 0.05, (600.0, 900.0, 1500.0)),
     ((-0.6, 0.35, 1.6), 0.04, (1200.0, 400.0, 150.0)),
     ((1.2, 1.6, -1.2), 0.10, (60.0, 60.0, 60.0)),
-    ((-1.5, 1.0, -0.6), 0.08, (30.0, 80.0, 30.0)),
+    ((-1.6, 1.3, -0.4), 0.08, (30.0, 80.0, 30.0)),
     ((2.4, 0.6, 1.8), 0.15, (8.0, 6.0, 4.0)),
     ((0.0, 2.6, 0.4), 0.20, (3.0, 3.0, 3.5)),
     ((-2.8, 2.0, 1.2), 0.25, (0.2, 0.25, 0.4)),

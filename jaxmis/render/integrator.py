@@ -189,14 +189,20 @@ def shade(scene: SceneArrays, techniques: TechniqueSet, eps: float, origins: Vec
 
 
 def rays_of(sh: Shading, techniques: TechniqueSet, eps: float) -> tuple[Array, Array, Array]:
-    """Origins, directions and far limits of each slot's ray, `[S, K, 3]`, `[S, K]`."""
+    """Origins, directions and far limits of each slot's ray, `[S, K, 3]`, `[S, K]`.
+
+    Slots without a sample get a placeholder ray (unit direction, `tmax = 0`) whose result
+    is ignored.
+    """
     origins, dirs, tmax = [], [], []
     for s, name in enumerate(techniques.names):
-        w = sh.directions[s]
+        ok = sh.ok[s]
+        one, zero = jnp.ones_like(sh.x.x), jnp.zeros_like(sh.x.x)
+        w = V.select(ok, sh.directions[s], Vec3(zero, zero, one))
         origins.append(_stack(_offset(sh.x, sh.n, w, eps)))
         dirs.append(_stack(w))
         far = jnp.inf if name == BSDF else jnp.maximum(sh.light_dist[s] - 2 * eps, 0.0)
-        tmax.append(jnp.broadcast_to(far, sh.x.x.shape))
+        tmax.append(jnp.where(ok, far, 0.0))
     return jnp.stack(origins), jnp.stack(dirs), jnp.stack(tmax)
 
 

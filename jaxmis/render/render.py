@@ -107,17 +107,16 @@ def prepare(scene: Scene, config: RenderConfig, dtype=jnp.float32) -> PreparedSc
         np.array([material_id[meshes[k].material] for k in source], np.int32),
         np.array([material_id[s.material] for s in spheres], np.int32)])
     prim_light = np.full(num_tri + len(spheres), -1, np.int32)
-    light_list, next_light = [], 0
-    for shape in scene.emitters:
-        lights = _lights_of(shape)
-        if shape.sphere is not None:
-            prim_light[num_tri + spheres.index(shape)] = next_light
-        else:
-            faces = np.flatnonzero(source == meshes.index(shape))
-            prim_light[faces] = next_light if shape.rectangle else next_light + np.arange(
-                len(faces))
-        light_list += lights
-        next_light += len(lights)
+    light_list = []
+    for k, shape in enumerate(meshes):  # shapes by position: equal shapes may repeat
+        if shape.emitter is not None:
+            faces = np.flatnonzero(source == k)
+            prim_light[faces] = len(light_list) + (0 if shape.rectangle else np.arange(len(faces)))
+            light_list += _lights_of(shape)
+    for k, shape in enumerate(spheres):
+        if shape.emitter is not None:
+            prim_light[num_tri + k] = len(light_list)
+            light_list += _lights_of(shape)
     table = L.LightTable.from_list(light_list, dtype=dtype)
     techniques = TechniqueSet.build(config.techniques, config.light_selection, len(light_list))
     if "parallel" in techniques.names and spheres and any(s.emitter for s in spheres):
@@ -237,6 +236,14 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True) -> Rend
     bad = 0
     timing = {"embree": 0.0, "jax": 0.0, "strategy": 0.0}
     base = jax.random.key(config.seed)
+    # Compile every kernel on a discarded pass first, so timings and time budgets measure
+    # rendering only.
+    compile_start = time.perf_counter()
+    warm = {k: 0.0 for k in timing}
+    pixels0 = jnp.asarray(np.minimum(np.arange(tile), pixels_total - 1), jnp.int32)
+    _, ev, _ = trace_pass(prepared, prepared.arrays, pixels0, jax.random.fold_in(base, 2**32 - 1), warm)
+    jax.block_until_ready(strategy.add_pass(states[0], ev.pdfs, ev.f, 0))
+    compile_seconds = time.perf_counter() - compile_start
     granule = strategy.fan_batch if strategy.name == "fan" else 1
     start = time.perf_counter()
     passes = 0
@@ -284,7 +291,8 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True) -> Rend
         "light_selection": config.light_selection, "spp": passes, "seed": config.seed,
         "resolution": [cam.width, cam.height], "wall_seconds": wall,
         "samples_per_second": passes * pixels_total / wall,
-        "phase_seconds": timing, "nonfinite_samples": bad,
+        "phase_seconds": timing, "compile_seconds": compile_seconds,
+        "nonfinite_samples": bad,
         "config": dataclasses.asdict(config),
     }
     if bad:
