@@ -98,7 +98,7 @@ class Nodes(eqx.Module):
     pdfs: Float[Array, "*batch nodes techniques"]
     f: Float[Array, "*batch nodes channels"]
     measure: Float[Array, "*batch nodes"]
-    counts: tuple[float, ...] = eqx.field(static=True)
+    counts: Float[Array, " techniques"]  # shared by the batch
     channels: bool = eqx.field(static=True, default=False)
 
     @property
@@ -115,8 +115,9 @@ def quadrature_nodes(problem, rule=None, *, order: int = 20) -> Nodes:
     from . import toy
 
     rule = toy.quadrature_rule(problem, order=order) if rule is None else rule
+    dtype = rule.nodes.dtype
     return Nodes(problem.pdfs(rule.nodes), problem.f(rule.nodes)[:, None], rule.weights,
-                 tuple(float(n) for n in problem.counts), False)
+                 jnp.asarray(problem.counts, dtype), False)
 
 
 def sample_nodes(
@@ -136,10 +137,10 @@ def sample_nodes(
     batch = pdfs.shape[:-3]
     pdfs = pdfs.reshape(*batch, -1, pdfs.shape[-1])
     f = f.reshape(*batch, -1, f.shape[-1])
-    counts_t = tuple(float(n) for n in np.asarray(counts).ravel())
-    mixture = jnp.sum(jnp.asarray(counts_t, pdfs.dtype) * pdfs, axis=-1)
+    counts = jnp.asarray(counts, pdfs.dtype)
+    mixture = jnp.sum(counts * pdfs, axis=-1)
     measure = _weights._safe_divide(jnp.ones_like(mixture), iterations * mixture)
-    return Nodes(pdfs, f, measure, counts_t, channels)
+    return Nodes(pdfs, f, measure, counts, channels)
 
 
 # --------------------------------------------------------------------------- objectives
@@ -219,9 +220,10 @@ def _tolerances(dtype, rtol, atol):
 
 def _batched(single: Callable, nodes: Nodes, *args):
     """Apply `single(nodes, *args)` over the nodes' batch axes (args are shared)."""
+    axes = Nodes(0, 0, 0, None, nodes.channels)  # counts are shared
     fn = single
     for _ in nodes.batch_shape:
-        fn = jax.vmap(fn, in_axes=(0,) + (None,) * len(args))
+        fn = jax.vmap(fn, in_axes=(axes,) + (None,) * len(args))
     return fn(nodes, *args)
 
 
@@ -240,9 +242,10 @@ def _solver_status(result) -> Array:
                                FitStatus.FAILED))
 
 
-def _finish(y, y0, status, objective, objective0, dropped, steps, zero_rtol=1e-12):
+def _finish(y, y0, status, objective, objective0, dropped, steps, zero_rtol=None):
     """Common post-processing: failed or non-finite fits fall back to `y0`; zero variance
-    and dropped nodes are flagged."""
+    (`objective <= zero_rtol * objective0`, or `objective0 == 0`) and dropped nodes are
+    flagged."""
     finite = jnp.isfinite(objective) & jnp.all(
         jnp.asarray([jnp.all(jnp.isfinite(leaf)) for leaf in jax.tree.leaves(y)]))
     status = jnp.where(finite, status, FitStatus.FAILED)
@@ -250,8 +253,9 @@ def _finish(y, y0, status, objective, objective0, dropped, steps, zero_rtol=1e-1
     y = jax.tree.map(lambda a, b: jnp.where(failed, b, a), y, y0)
     objective = jnp.where(failed, objective0, objective)
     converged = (status == FitStatus.OK) | (status == FitStatus.NOT_UNIQUE)
-    zero = converged & (objective <= zero_rtol * objective0)
-    zero = zero | (objective0 == 0)
+    zero = objective0 == 0
+    if zero_rtol is not None:
+        zero = zero | (converged & (objective <= zero_rtol * objective0))
     status = jnp.where(zero, FitStatus.ZERO_VARIANCE, status)
     status = jnp.where(dropped & ~failed, FitStatus.NONFINITE_INPUT, status)
     return y, status.astype(jnp.int32), jnp.asarray(steps, jnp.int32), objective
@@ -262,6 +266,7 @@ def _finish(y, y0, status, objective, objective0, dropped, steps, zero_rtol=1e-1
 ALPHA_METHODS = ("bfgs", "levenberg_marquardt", "gauss_newton")
 
 
+@eqx.filter_jit
 def fit_alpha(
     nodes: Nodes,
     *,
@@ -337,7 +342,7 @@ def fit_alpha(
         status = jnp.where((status == FitStatus.OK) & rank_deficient, FitStatus.NOT_UNIQUE,
                            status)
         return FitResult(*_finish(alpha, jnp.zeros_like(alpha), status, objective, second,
-                                  dropped, sol.stats["num_steps"]))
+                                  dropped, sol.stats["num_steps"], zero_rtol=1e-12))
 
     return _batched(single, nodes)
 
@@ -351,6 +356,7 @@ def _reference(nodes: Nodes):
     return jnp.where(v > 0, v, 1.0)
 
 
+@eqx.filter_jit
 def fit_power(
     nodes: Nodes,
     *,
@@ -385,11 +391,12 @@ def fit_power(
         beta = jnp.exp(sol.value)
         return FitResult(*_finish(beta, jnp.exp(y0), _solver_status(sol.result),
                                   objective(beta, nodes), objective(jnp.exp(y0), nodes), dropped,
-                                  sol.stats["num_steps"], zero_rtol=0.0))
+                                  sol.stats["num_steps"]))
 
     return _batched(single, nodes)
 
 
+@eqx.filter_jit
 def fit_cutoff(
     nodes: Nodes,
     *,
@@ -439,7 +446,7 @@ def fit_cutoff(
         c = jnp.where(use, c_golden, c_of(ts[best]))
         return FitResult(*_finish(c, c_of(ts[best]), _solver_status(sol.result),
                                   jnp.minimum(f_golden, values[best]), values[best], dropped,
-                                  grid + sol.stats["num_steps"], zero_rtol=0.0))
+                                  grid + sol.stats["num_steps"]))
 
     return _batched(single, nodes)
 
@@ -477,6 +484,7 @@ def learned_weights(
     return _weights._normalize(scores)
 
 
+@eqx.filter_jit
 def fit_learned(
     nodes: Nodes,
     *,
@@ -497,20 +505,26 @@ def fit_learned(
     def objective(params, nodes):
         return weights_variance(learned_weights(nodes.pdfs, _counts(nodes, None), params), nodes)
 
+    def expand(y):  # technique 0's scores are fixed to 0 (softmax is shift invariant)
+        return LearnedParams(jnp.concatenate([jnp.zeros_like(y.a[:1]), y.a]),
+                             jnp.concatenate([jnp.zeros_like(y.B[:1]), y.B]))
+
     def single(nodes):
         nodes, dropped = _clean(nodes)
         norm = _reference(nodes)
         dtype = nodes.pdfs.dtype
-        y0 = LearnedParams(jnp.zeros(n_tech, dtype), jnp.eye(n_tech, dtype=dtype))
+        eye = jnp.eye(n_tech, dtype=dtype)
+        y0 = LearnedParams(jnp.zeros(n_tech - 1, dtype), eye[1:] - eye[:1])  # balance
 
         def fn(y, args):
-            return objective(y, args[0]) / args[1]
+            return objective(expand(y), args[0]) / args[1]
 
         sol = optx.minimise(fn, optx.BFGS(rtol=rtol, atol=atol), y0, (nodes, norm),
                             max_steps=max_steps, throw=False)
-        return FitResult(*_finish(sol.value, y0, _solver_status(sol.result),
-                                  objective(sol.value, nodes), objective(y0, nodes), dropped,
-                                  sol.stats["num_steps"], zero_rtol=0.0))
+        value = expand(sol.value)
+        return FitResult(*_finish(value, expand(y0), _solver_status(sol.result),
+                                  objective(value, nodes), objective(expand(y0), nodes), dropped,
+                                  sol.stats["num_steps"]))
 
     return _batched(single, nodes)
 
@@ -549,12 +563,14 @@ def allocation_objective(
 
     counts = jnp.broadcast_to(jnp.asarray(counts, nodes.pdfs.dtype),
                               nodes.batch_shape + (nodes.num_techniques,))
+    axes = Nodes(0, 0, 0, None, nodes.channels)
     fn = single
     for _ in nodes.batch_shape:
-        fn = jax.vmap(fn)
+        fn = jax.vmap(fn, in_axes=(axes, 0))
     return fn(nodes, counts)
 
 
+@eqx.filter_jit
 def fit_allocation(
     nodes: Nodes,
     cost: Float[ArrayLike, " techniques"],
@@ -566,7 +582,8 @@ def fit_allocation(
 ) -> FitResult:
     r"""Fit continuous sample counts $n$ minimizing `allocation_objective` (variance $\times$
     cost) for the `weighting` ('balance' or 'optimal'), with `optx.BFGS` on
-    $n = N\,\mathrm{softmax}(\theta)$ from equal counts.
+    $n_i = N y_i^2 / \lVert y \rVert^2$ from equal counts (so a technique can be dropped,
+    $n_i = 0$).
 
     **Returns:** `FitResult` with `value` the counts `[*batch, N]`, normalized to sum to $N$
     (equal counts are all ones); `objective` the variance $\times$ cost there. Compare with
@@ -577,23 +594,25 @@ def fit_allocation(
     n_tech = nodes.num_techniques
     cost = jnp.asarray(cost, nodes.pdfs.dtype)
 
-    def counts_of(theta):
-        return n_tech * jax.nn.softmax(theta)
+    def counts_of(y):  # n_i = N y_i^2 / |y|^2: a technique may be dropped at finite y
+        return n_tech * y**2 / jnp.sum(y**2)
 
     def single(nodes):
         nodes, dropped = _clean(nodes)
-        y0 = jnp.zeros(n_tech, nodes.pdfs.dtype)
+        y0 = jnp.full(n_tech, 1.0 / np.sqrt(n_tech), nodes.pdfs.dtype)
         ref = allocation_objective(nodes, counts_of(y0), cost, weighting)
         norm = jnp.where(ref > 0, ref, 1.0)
 
-        def fn(theta, nodes):
-            return allocation_objective(nodes, counts_of(theta), cost, weighting) / norm
+        def fn(y, args):
+            nodes, norm = args
+            gauge = (jnp.sum(y**2) - 1.0) ** 2  # fixes the (flat) scale of y
+            return allocation_objective(nodes, counts_of(y), cost, weighting) / norm + gauge
 
-        sol = optx.minimise(fn, optx.BFGS(rtol=rtol, atol=atol), y0, nodes,
+        sol = optx.minimise(fn, optx.BFGS(rtol=rtol, atol=atol), y0, (nodes, norm),
                             max_steps=max_steps, throw=False)
         counts = counts_of(sol.value)
         return FitResult(*_finish(counts, counts_of(y0), _solver_status(sol.result),
                                   allocation_objective(nodes, counts, cost, weighting), ref,
-                                  dropped, sol.stats["num_steps"], zero_rtol=0.0))
+                                  dropped, sol.stats["num_steps"]))
 
     return _batched(single, nodes)

@@ -145,6 +145,7 @@ def _truncated_mass(problem: Problem) -> Float[Array, "techniques gaussians"]:
     return ndtr(hi) - ndtr(lo)
 
 
+@eqx.filter_jit
 def integral(problem: Problem) -> Float[Array, ""]:
     r"""$F = \int_a^b f$ in closed form."""
     a, b = problem.domain[0], problem.domain[1]
@@ -350,6 +351,7 @@ class Rule(NamedTuple):
 Switches = Callable[[Array], Array]  # x [...] -> [..., K]; weights jump where one changes sign
 
 
+@eqx.filter_jit
 def quadrature_rule(
     problem: Problem,
     *,
@@ -450,6 +452,7 @@ def _at_nodes(problem, rule):
     return rule, problem.f(rule.nodes), p, jnp.sum(counts * p, axis=-1), counts
 
 
+@eqx.filter_jit
 def exact_system(
     problem: Problem, rule: Rule | None = None
 ) -> tuple[Float[Array, "techniques techniques"], Float[Array, " techniques"]]:
@@ -459,6 +462,7 @@ def exact_system(
     return jnp.einsum("q,qi,qk->ik", g, p, p), jnp.einsum("q,q,qi->i", g, f, p)
 
 
+@eqx.filter_jit
 def cv_variance(
     problem: Problem, alpha: Float[ArrayLike, " techniques"], rule: Rule | None = None
 ) -> Float[Array, ""]:
@@ -475,6 +479,7 @@ def cv_variance(
 WeightRule = Callable[[Array, Array], Array]  # (pdfs [..., N], f [...]) -> weights [..., N]
 
 
+@eqx.filter_jit
 def mis_variance(problem: Problem, weight_fn: WeightRule, rule: Rule | None = None) -> Float[Array, ""]:
     r"""Variance of the multi-sample MIS estimator (one iteration) with any weights:
     $\sum_i \frac{1}{n_i}\left[\int w_i^2 f^2 / p_i - (\int w_i f)^2\right]$.
@@ -495,6 +500,7 @@ def mis_variance(problem: Problem, weight_fn: WeightRule, rule: Rule | None = No
     return jnp.where(unbiased, variance, jnp.inf)
 
 
+@eqx.filter_jit
 def technique_variances(problem: Problem, rule: Rule | None = None) -> Float[Array, " techniques"]:
     r"""Each technique alone with its $n_i$ samples: $\frac{1}{n_i}(\int f^2/p_i - F^2)$; inf
     where its support misses part of $f$."""
@@ -522,6 +528,7 @@ def heuristic_weights(*, beta: float = 2.0, c: float = 0.1) -> dict[str, _est.We
     }
 
 
+@eqx.filter_jit
 def exact_variances(problem: Problem, *, beta: float = 2.0, c: float = 0.1, order: int = 20) -> Exact:
     r"""$F$, the exact $\alpha$ and the variance of every weighting in `EXACT`.
 
@@ -596,6 +603,12 @@ def estimates(
     return out
 
 
+@eqx.filter_jit
+def _study_chunk(problem, keys, alpha, iterations, settings):
+    x = jax.vmap(lambda key: problem.sample(key, iterations))(keys)
+    return estimates(problem, x, alpha=alpha, **settings)
+
+
 def _moments(values, iterations, truth):
     """Mean, variance (scaled to one iteration) and their standard errors."""
     values = np.asarray(values, dtype=np.float64)
@@ -652,19 +665,14 @@ def empirical_study(
     settings.update(pilot=pilot, update=update, ridge=ridge)
 
     alpha = exact.alpha.alpha
-
-    @eqx.filter_jit
-    def run(problem, keys, alpha):
-        x = jax.vmap(lambda k: problem.sample(k, iterations))(keys)
-        return estimates(problem, x, alpha=alpha, **settings)
-
     chunk = min(chunk, repetitions)
     keys = jax.random.split(key, repetitions)
     keys = jnp.concatenate([keys, keys[: -repetitions % chunk]])  # pad to whole chunks
     parts = []
     with tqdm(total=repetitions, desc="repetitions", disable=not progress, leave=False) as bar:
         for start in range(0, repetitions, chunk):
-            parts.append(jax.tree.map(np.asarray, run(problem, keys[start : start + chunk], alpha)))
+            part = _study_chunk(problem, keys[start : start + chunk], alpha, iterations, settings)
+            parts.append(jax.tree.map(np.asarray, part))
             bar.update(min(chunk, repetitions - start))
     truth = float(exact.integral)
     return {

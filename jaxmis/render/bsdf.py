@@ -233,7 +233,8 @@ def sample_full_normal(dist: int, au: Array, av: Array, ux: Array, uy: Array) ->
     isotropic.
     """
     phi = 2.0 * jnp.pi * uy
-    (cos_phi, sin_phi, _), _ = V.safe_normalize(Vec3(au * jnp.cos(phi), av * jnp.sin(phi), 0.0 * au))
+    (cos_phi, sin_phi, _), _ = V.safe_normalize(
+        Vec3(au * jnp.cos(phi), av * jnp.sin(phi), 0.0 * au))
     alpha_2 = 1.0 / ((cos_phi / au) ** 2 + (sin_phi / av) ** 2)
     one_m = jnp.maximum(1.0 - ux, jnp.finfo(jnp.result_type(ux)).tiny)
     if dist == BECKMANN:

@@ -28,8 +28,9 @@ configuration, `x` inside a sphere, light fully below the horizon for `parallel`
 - `spherical`: uniform in the subtended solid angle, $p = 1/\\Omega$: spherical rectangles
   (Ureña, Fajardo & King 2013), spherical triangles (Arvo 1995), cones for spheres.
 - `parallel`: the light polygon, clipped to the part above the tangent plane (precisely: to
-  `(y − x)·n ≥ δ` with `δ = horizon_eps · max_v |v − x|` (default 0.01), because the central projection of
-  points on the horizon lies at infinity), is projected centrally from `x` onto the plane
+  `(y − x)·n ≥ δ` with `δ = horizon_eps · max_v |v − x|`, default `horizon_eps = 0.01`,
+  because the central projection of points on the horizon lies at infinity; directions
+  closer to the horizon get pdf 0 here), is projected centrally from `x` onto the plane
   `(p − x)·n = 1` and sampled uniformly by area (fan of triangles around the vertex centroid,
   8 slots with masks); $p(\\omega) = 1/(A_\\parallel \\cos^3\\theta)$. Only for polygons:
   a table holding spheres raises, unless `on_sphere="zero"` (then sphere entries get pdf 0).
@@ -136,16 +137,16 @@ jax.tree_util.register_dataclass(
     meta_fields=["kinds"])
 
 
-def light_area(l: LightParams) -> Array:
+def light_area(lp: LightParams) -> Array:
     """Surface area of each light."""
-    cr = V.norm(V.cross(l.e1, l.e2))
-    return jnp.where(l.kind == RECTANGLE, cr,
-                     jnp.where(l.kind == TRIANGLE, 0.5 * cr, 4.0 * jnp.pi * l.radius ** 2))
+    cr = V.norm(V.cross(lp.e1, lp.e2))
+    return jnp.where(lp.kind == RECTANGLE, cr,
+                     jnp.where(lp.kind == TRIANGLE, 0.5 * cr, 4.0 * jnp.pi * lp.radius ** 2))
 
 
-def light_power(l: LightParams) -> Array:
+def light_power(lp: LightParams) -> Array:
     """Emitted power proxy: luminance(radiance) × area × π (one-sided polygons)."""
-    return V.luminance(l.radiance) * light_area(l) * jnp.pi
+    return V.luminance(lp.radiance) * light_area(lp) * jnp.pi
 
 
 class LightTable(NamedTuple):
@@ -218,74 +219,74 @@ def select_light(pmf: Array, u: Array) -> tuple[Array, Array, Array]:
 # ----------------------------------------------------------------------------------------
 
 
-def light_normal(l: LightParams, y: Vec3) -> Vec3:
+def light_normal(lp: LightParams, y: Vec3) -> Vec3:
     """Unit emission normal at the light point `y`."""
-    npoly = V.normalize(V.cross(l.e1, l.e2))
-    if SPHERE not in l.kinds:
+    npoly = V.normalize(V.cross(lp.e1, lp.e2))
+    if SPHERE not in lp.kinds:
         return npoly
-    nsph = V.normalize(V.sub(y, l.p0))
-    return V.select(l.kind == SPHERE, nsph, npoly)
+    nsph = V.normalize(V.sub(y, lp.p0))
+    return V.select(lp.kind == SPHERE, nsph, npoly)
 
 
-def emitted(l: LightParams, w: Vec3, y: Vec3) -> RGB:
+def emitted(lp: LightParams, w: Vec3, y: Vec3) -> RGB:
     """Radiance arriving at `x` from the light point `y` along `w` (direction `x → y`):
     the light's radiance on its emitting side, 0 from the back."""
-    front = V.dot(w, light_normal(l, y)) < 0
-    zero = jnp.zeros_like(front, dtype=l.radiance.r.dtype)
-    return V.select(front, l.radiance, RGB(zero, zero, zero))
+    front = V.dot(w, light_normal(lp, y)) < 0
+    zero = jnp.zeros_like(front, dtype=lp.radiance.r.dtype)
+    return V.select(front, lp.radiance, RGB(zero, zero, zero))
 
 
-def _polygon_hit(l: LightParams, x: Vec3, w: Vec3):
+def _polygon_hit(lp: LightParams, x: Vec3, w: Vec3):
     """Ray–rectangle/triangle intersection; `(hit, t)`."""
-    ng = V.cross(l.e1, l.e2)
+    ng = V.cross(lp.e1, lp.e2)
     denom = V.dot(w, ng)
-    t = V.safe_div(V.dot(V.sub(l.p0, x), ng), denom)
-    q = V.sub(V.madd(x, w, t), l.p0)
+    t = V.safe_div(V.dot(V.sub(lp.p0, x), ng), denom)
+    q = V.sub(V.madd(x, w, t), lp.p0)
     # barycentric-like coordinates in the (e1, e2) basis
-    c11, c12, c22 = V.dot(l.e1, l.e1), V.dot(l.e1, l.e2), V.dot(l.e2, l.e2)
-    q1, q2 = V.dot(q, l.e1), V.dot(q, l.e2)
+    c11, c12, c22 = V.dot(lp.e1, lp.e1), V.dot(lp.e1, lp.e2), V.dot(lp.e2, lp.e2)
+    q1, q2 = V.dot(q, lp.e1), V.dot(q, lp.e2)
     det = c11 * c22 - c12 * c12
     a = V.safe_div(q1 * c22 - q2 * c12, det)
     b = V.safe_div(q2 * c11 - q1 * c12, det)
     in_rect = (a >= 0) & (a <= 1) & (b >= 0) & (b <= 1)
     in_tri = (a >= 0) & (b >= 0) & (a + b <= 1)
-    inside = jnp.where(l.kind == TRIANGLE, in_tri, in_rect)
+    inside = jnp.where(lp.kind == TRIANGLE, in_tri, in_rect)
     return inside & (t > 0) & (denom != 0), t
 
 
-def _sphere_hit(l: LightParams, x: Vec3, w: Vec3):
+def _sphere_hit(lp: LightParams, x: Vec3, w: Vec3):
     """First ray–sphere intersection from outside; `(hit, t)`."""
-    dc = V.sub(l.p0, x)
+    dc = V.sub(lp.p0, x)
     b = V.dot(dc, w)
     perp = V.madd(dc, w, -b)
-    disc = l.radius ** 2 - V.squared_norm(perp)
-    outside = V.squared_norm(dc) > l.radius ** 2
+    disc = lp.radius ** 2 - V.squared_norm(perp)
+    outside = V.squared_norm(dc) > lp.radius ** 2
     t = b - V.safe_sqrt(disc)
     return (disc >= 0) & (b > 0) & outside, t
 
 
-def intersect(l: LightParams, x: Vec3, w: Vec3) -> tuple[Array, Array, Vec3]:
+def intersect(lp: LightParams, x: Vec3, w: Vec3) -> tuple[Array, Array, Vec3]:
     """Analytic ray–light intersection from `x` along unit `w`: `(hit, dist, y)` (for
     tests and for renderers that do not trace lights themselves)."""
     hit, t = None, None
-    for kind in l.kinds:
-        h, tk = _sphere_hit(l, x, w) if kind == SPHERE else _polygon_hit(l, x, w)
+    for kind in lp.kinds:
+        h, tk = _sphere_hit(lp, x, w) if kind == SPHERE else _polygon_hit(lp, x, w)
         if hit is None:
             hit, t = h, tk
         else:
-            sel = l.kind == kind
+            sel = lp.kind == kind
             hit, t = jnp.where(sel, h, hit), jnp.where(sel, tk, t)
     t = jnp.where(hit, t, 0.0)
     return hit, t, V.madd(x, w, t)
 
 
-def _by_kind(l: LightParams, fns: dict, *args):
+def _by_kind(lp: LightParams, fns: dict, *args):
     """Evaluate the per-kind function of every kind present and select per sample."""
     out = None
-    for kind in l.kinds:
-        r = fns[kind](l, *args)
+    for kind in lp.kinds:
+        r = fns[kind](lp, *args)
         out = r if out is None else jax.tree.map(
-            lambda a, b, kind=kind: jnp.where(l.kind == kind, a, b), r, out)
+            lambda a, b, kind=kind: jnp.where(lp.kind == kind, a, b), r, out)
     return out
 
 
@@ -300,47 +301,47 @@ def _finish(x: Vec3, y: Vec3, pdf: Array, ok: Array) -> LightSample:
 # ----------------------------------------------------------------------------------------
 
 
-def _area_point(l: LightParams, u1, u2):
-    kinds = l.kinds
+def _area_point(lp: LightParams, u1, u2):
+    kinds = lp.kinds
     out = None
     if RECTANGLE in kinds:
-        out = V.madd(V.madd(l.p0, l.e1, u1), l.e2, u2)
+        out = V.madd(V.madd(lp.p0, lp.e1, u1), lp.e2, u2)
     if TRIANGLE in kinds:
         su = jnp.sqrt(u1)
-        yt = V.madd(V.madd(l.p0, l.e1, 1.0 - su), l.e2, u2 * su)
-        out = yt if out is None else V.select(l.kind == TRIANGLE, yt, out)
+        yt = V.madd(V.madd(lp.p0, lp.e1, 1.0 - su), lp.e2, u2 * su)
+        out = yt if out is None else V.select(lp.kind == TRIANGLE, yt, out)
     if SPHERE in kinds:
         z = 1.0 - 2.0 * u1
         r = V.safe_sqrt(1.0 - z * z)
         phi = 2.0 * jnp.pi * u2
-        ys = V.madd(l.p0, Vec3(r * jnp.cos(phi), r * jnp.sin(phi), z), l.radius)
-        out = ys if out is None else V.select(l.kind == SPHERE, ys, out)
+        ys = V.madd(lp.p0, Vec3(r * jnp.cos(phi), r * jnp.sin(phi), z), lp.radius)
+        out = ys if out is None else V.select(lp.kind == SPHERE, ys, out)
     return out
 
 
-def _area_density(l: LightParams, x: Vec3, w: Vec3, dist: Array, y: Vec3) -> Array:
-    ny = light_normal(l, y)
+def _area_density(lp: LightParams, x: Vec3, w: Vec3, dist: Array, y: Vec3) -> Array:
+    ny = light_normal(lp, y)
     cos_b = V.dot(ny, w)
     ok = cos_b != 0
-    if SPHERE in l.kinds:  # only the visible (near) side of a sphere
-        ok = ok & jnp.where(l.kind == SPHERE, cos_b < 0, True)
-    area = light_area(l)
+    if SPHERE in lp.kinds:  # only the visible (near) side of a sphere
+        ok = ok & jnp.where(lp.kind == SPHERE, cos_b < 0, True)
+    area = light_area(lp)
     den = area * jnp.abs(cos_b)
     ok = ok & (den > 0)
     return jnp.where(ok, dist * dist / jnp.where(ok, den, 1.0), 0.0)
 
 
-def sample_area(l: LightParams, x: Vec3, n: Vec3, u1: Array, u2: Array) -> LightSample:
+def sample_area(lp: LightParams, x: Vec3, n: Vec3, u1: Array, u2: Array) -> LightSample:
     """Uniform area sampling; pdf $d^2/(A|\\cos\\beta|)$ (sphere: far side → pdf 0)."""
-    y = _area_point(l, u1, u2)
+    y = _area_point(lp, u1, u2)
     w, dist = V.safe_normalize(V.sub(y, x))
-    return LightSample(w, dist, y, _area_density(l, x, w, dist, y))
+    return LightSample(w, dist, y, _area_density(lp, x, w, dist, y))
 
 
-def pdf_area(l: LightParams, x: Vec3, n: Vec3, w: Vec3, y: Vec3) -> Array:
+def pdf_area(lp: LightParams, x: Vec3, n: Vec3, w: Vec3, y: Vec3) -> Array:
     """Solid-angle density of `sample_area` for the direction `w` hitting the light at `y`."""
     dist = V.norm(V.sub(y, x))
-    return _area_density(l, x, w, dist, y)
+    return _area_density(lp, x, w, dist, y)
 
 
 # ----------------------------------------------------------------------------------------
@@ -357,17 +358,17 @@ def _vo_solid_angle(a: Vec3, b: Vec3, c: Vec3, triple: Array) -> Array:
     return 2.0 * V.atan2(jnp.abs(triple), den)
 
 
-def _rect_setup(l: LightParams, x: Vec3):
+def _rect_setup(lp: LightParams, x: Vec3):
     """Ureña et al. 2013 spherical-rectangle set-up in the rectangle's local frame.
 
     The interior angles enter as `g_i - π/2 = -asin(c_i)` with `asin(c_i)` written as the
     corner terms `atan(x y / (|z0| r))` of the classical rectangle solid-angle formula, so
     `S = Σ g_i − 2π` has no cancellation for small or distant lights.
     """
-    xh, exl = V.safe_normalize(l.e1)
-    yh, eyl = V.safe_normalize(l.e2)
+    xh, exl = V.safe_normalize(lp.e1)
+    yh, eyl = V.safe_normalize(lp.e2)
     zh = V.cross(xh, yh)
-    d = V.sub(l.p0, x)
+    d = V.sub(lp.p0, x)
     z0 = V.dot(d, zh)
     flip = z0 > 0
     zh = V.select(flip, V.neg(zh), zh)
@@ -387,10 +388,10 @@ def _rect_setup(l: LightParams, x: Vec3):
     # S = s11 + s00 - s10 - s01 cancels badly for small lights in float32; use the sum of
     # two Van Oosterom–Strackee triangles instead (same value, accurate)
     a = d
-    b = V.add(a, l.e1)
-    c = V.add(b, l.e2)
-    dd = V.add(a, l.e2)
-    triple = V.dot(a, V.cross(l.e1, l.e2))
+    b = V.add(a, lp.e1)
+    c = V.add(b, lp.e2)
+    dd = V.add(a, lp.e2)
+    triple = V.dot(a, V.cross(lp.e1, lp.e2))
     S = _vo_solid_angle(a, b, c, triple) + _vo_solid_angle(a, c, dd, triple)
     ok = ok & (S > 0)
     b0 = -y0 / jnp.sqrt(jnp.where(ok, z2 + y0 * y0, 1.0))
@@ -399,8 +400,8 @@ def _rect_setup(l: LightParams, x: Vec3):
                 k=k, S=jnp.where(ok, S, 0.0), ok=ok)
 
 
-def _rect_spherical(l: LightParams, x: Vec3, u1, u2):
-    q = _rect_setup(l, x)
+def _rect_spherical(lp: LightParams, x: Vec3, u1, u2):
+    q = _rect_setup(lp, x)
     z0, x0, x1, y0, y1, b0, b1 = (q[s] for s in ("z0", "x0", "x1", "y0", "y1", "b0", "b1"))
     au = u1 * q["S"] + q["k"]
     fu = V.safe_div(jnp.cos(au) * b0 - b1, jnp.sin(au))
@@ -422,25 +423,25 @@ def _rect_spherical(l: LightParams, x: Vec3, u1, u2):
     return y, V.safe_div(1.0, q["S"]), q["ok"]
 
 
-def _rect_solid_angle(l, x):
-    return _rect_setup(l, x)["S"]
+def _rect_solid_angle(lp, x):
+    return _rect_setup(lp, x)["S"]
 
 
-def _tri_setup(l: LightParams, x: Vec3):
-    a = V.sub(l.p0, x)
-    b, c = V.add(a, l.e1), V.add(a, l.e2)
-    omega = _vo_solid_angle(a, b, c, V.dot(a, V.cross(l.e1, l.e2)))
+def _tri_setup(lp: LightParams, x: Vec3):
+    a = V.sub(lp.p0, x)
+    b, c = V.add(a, lp.e1), V.add(a, lp.e2)
+    omega = _vo_solid_angle(a, b, c, V.dot(a, V.cross(lp.e1, lp.e2)))
     A, B, C = V.normalize(a), V.normalize(b), V.normalize(c)
     ok = omega > 0
     return A, B, C, jnp.where(ok, omega, 0.0), ok
 
 
-def _tri_solid_angle(l, x):
-    return _tri_setup(l, x)[3]
+def _tri_solid_angle(lp, x):
+    return _tri_setup(lp, x)[3]
 
 
-def _tri_spherical(l: LightParams, x: Vec3, u1, u2):
-    A, B, C, omega, ok = _tri_setup(l, x)
+def _tri_spherical(lp: LightParams, x: Vec3, u1, u2):
+    A, B, C, omega, ok = _tri_setup(lp, x)
     # angle at A between the arcs AB and AC: atan2(|(AxB)x(AxC)|, (AxB).(AxC))
     cos_c = V.dot(A, B)
     alpha = V.atan2(jnp.abs(V.dot(A, V.cross(B, C))), V.dot(B, C) - cos_c * V.dot(A, C))
@@ -455,16 +456,16 @@ def _tri_spherical(l: LightParams, x: Vec3, u1, u2):
     bperp = V.normalize(V.madd(Ch, B, -V.dot(Ch, B)))
     w = V.normalize(V.add(V.scale(B, z), V.scale(bperp, V.safe_sqrt(1.0 - z * z))))
     # intersect the triangle's plane
-    ng = V.cross(l.e1, l.e2)
-    t_hit = V.safe_div(V.dot(V.sub(l.p0, x), ng), V.dot(w, ng))
+    ng = V.cross(lp.e1, lp.e2)
+    t_hit = V.safe_div(V.dot(V.sub(lp.p0, x), ng), V.dot(w, ng))
     y = V.madd(x, w, t_hit)
     return y, V.safe_div(1.0, omega), ok & (t_hit > 0)
 
 
-def _sphere_cone(l: LightParams, x: Vec3):
-    dc = V.sub(l.p0, x)
+def _sphere_cone(lp: LightParams, x: Vec3):
+    dc = V.sub(lp.p0, x)
     d2 = V.squared_norm(dc)
-    r2 = l.radius ** 2
+    r2 = lp.radius ** 2
     outside = d2 > r2
     sin2 = jnp.where(outside, r2 / jnp.where(outside, d2, 1.0), 1.0)
     cos_max = V.safe_sqrt(1.0 - sin2)
@@ -474,12 +475,12 @@ def _sphere_cone(l: LightParams, x: Vec3):
     return dc, one_m_cos, omega, ok
 
 
-def _sphere_solid_angle(l, x):
-    return _sphere_cone(l, x)[2]
+def _sphere_solid_angle(lp, x):
+    return _sphere_cone(lp, x)[2]
 
 
-def _sphere_spherical(l: LightParams, x: Vec3, u1, u2):
-    dc, omc, omega, ok = _sphere_cone(l, x)
+def _sphere_spherical(lp: LightParams, x: Vec3, u1, u2):
+    dc, omc, omega, ok = _sphere_cone(lp, x)
     a = u1 * omc  # 1 - cos(theta)
     cos_t = 1.0 - a
     sin_t = V.safe_sqrt(a * (2.0 - a))
@@ -487,7 +488,7 @@ def _sphere_spherical(l: LightParams, x: Vec3, u1, u2):
     fr = frame_from_normal(V.normalize(dc))
     w = to_world(fr, Vec3(sin_t * jnp.cos(phi), sin_t * jnp.sin(phi), cos_t))
     b = V.dot(dc, w)
-    disc = l.radius ** 2 - V.squared_norm(V.madd(dc, w, -b))
+    disc = lp.radius ** 2 - V.squared_norm(V.madd(dc, w, -b))
     t = b - V.safe_sqrt(disc)
     y = V.madd(x, w, t)
     return y, V.safe_div(1.0, omega), ok
@@ -498,20 +499,20 @@ _SOLID_ANGLE = {RECTANGLE: _rect_solid_angle, TRIANGLE: _tri_solid_angle,
                 SPHERE: _sphere_solid_angle}
 
 
-def solid_angle(l: LightParams, x: Vec3) -> Array:
+def solid_angle(lp: LightParams, x: Vec3) -> Array:
     """Solid angle subtended by each light from `x` (0 if degenerate / inside a sphere)."""
-    return _by_kind(l, _SOLID_ANGLE, x)
+    return _by_kind(lp, _SOLID_ANGLE, x)
 
 
-def sample_spherical(l: LightParams, x: Vec3, n: Vec3, u1: Array, u2: Array) -> LightSample:
+def sample_spherical(lp: LightParams, x: Vec3, n: Vec3, u1: Array, u2: Array) -> LightSample:
     """Uniform solid-angle sampling; pdf $1/\\Omega$."""
-    y, pdf, ok = _by_kind(l, _SPHERICAL, x, u1, u2)
+    y, pdf, ok = _by_kind(lp, _SPHERICAL, x, u1, u2)
     return _finish(x, y, pdf, ok)
 
 
-def pdf_spherical(l: LightParams, x: Vec3, n: Vec3, w: Vec3, y: Vec3) -> Array:
+def pdf_spherical(lp: LightParams, x: Vec3, n: Vec3, w: Vec3, y: Vec3) -> Array:
     """Density of `sample_spherical` for a direction hitting the light: $1/\\Omega(x)$."""
-    return V.safe_div(1.0, solid_angle(l, x))
+    return V.safe_div(1.0, solid_angle(lp, x))
 
 
 # ----------------------------------------------------------------------------------------
@@ -522,17 +523,17 @@ HORIZON_EPS = 1e-2
 _NSLOT = 8
 
 
-def _check_polygons(l: LightParams, on_sphere: str):
+def _check_polygons(lp: LightParams, on_sphere: str):
     if on_sphere not in ("raise", "zero"):
         raise ValueError(f"on_sphere must be 'raise' or 'zero', not {on_sphere!r}")
-    if SPHERE in l.kinds and on_sphere == "raise":
+    if SPHERE in lp.kinds and on_sphere == "raise":
         raise ValueError(
             "the 'parallel' technique is defined for polygonal lights (rectangle, triangle) "
             "only, but the light table contains a 'sphere' light; use 'area' or "
             "'spherical' for spheres, group lights by kind, or pass on_sphere='zero'")
 
 
-def _projected_polygon(l: LightParams, x: Vec3, n: Vec3, horizon_eps: float):
+def _projected_polygon(lp: LightParams, x: Vec3, n: Vec3, horizon_eps: float):
     """Clip the light polygon to `h ≥ δ` and project it onto the plane `h = 1`.
 
     Returns the frame, the 8 fan slots `(qa, qb)` (invalid slots repeat the previous valid
@@ -540,10 +541,10 @@ def _projected_polygon(l: LightParams, x: Vec3, n: Vec3, horizon_eps: float):
     the total projected area and δ.
     """
     fr = frame_from_normal(n)
-    is_tri = l.kind == TRIANGLE
-    c1 = V.add(l.p0, l.e1)
-    verts = [l.p0, c1, V.select(is_tri, V.add(l.p0, l.e2), V.add(c1, l.e2)),
-             V.add(l.p0, l.e2)]
+    is_tri = lp.kind == TRIANGLE
+    c1 = V.add(lp.p0, lp.e1)
+    verts = [lp.p0, c1, V.select(is_tri, V.add(lp.p0, lp.e2), V.add(c1, lp.e2)),
+             V.add(lp.p0, lp.e2)]
     loc = []
     for v in verts:
         d = V.sub(v, x)
@@ -590,8 +591,8 @@ def _projected_polygon(l: LightParams, x: Vec3, n: Vec3, horizon_eps: float):
     return fr, q, (ca, cb), areas, jnp.where(ok, total, 0.0), delta, ok
 
 
-def _parallel_poly(l: LightParams, x: Vec3, n: Vec3, u1, u2, horizon_eps):
-    fr, q, (ca, cb), areas, total, _, ok = _projected_polygon(l, x, n, horizon_eps)
+def _parallel_poly(lp: LightParams, x: Vec3, n: Vec3, u1, u2, horizon_eps):
+    fr, q, (ca, cb), areas, total, _, ok = _projected_polygon(lp, x, n, horizon_eps)
     target = u1 * total
     cum = jnp.zeros_like(total)
     pa, pb, qa, qb = ca, cb, ca, cb
@@ -614,52 +615,52 @@ def _parallel_poly(l: LightParams, x: Vec3, n: Vec3, u1, u2, horizon_eps):
     wl, inv_len = V.safe_normalize(Vec3(sa, sb, jnp.ones_like(sa)))
     cos_t = wl.z
     w = to_world(fr, wl)
-    ng = V.cross(l.e1, l.e2)
-    t_hit = V.safe_div(V.dot(V.sub(l.p0, x), ng), V.dot(w, ng))
+    ng = V.cross(lp.e1, lp.e2)
+    t_hit = V.safe_div(V.dot(V.sub(lp.p0, x), ng), V.dot(w, ng))
     y = V.madd(x, w, t_hit)
     den = total * cos_t ** 3
     good = ok & (den > 0) & (t_hit > 0)
     return y, jnp.where(good, 1.0 / jnp.where(good, den, 1.0), 0.0), good
 
 
-def _sphere_none(l, x, n, u1, u2, horizon_eps):
+def _sphere_none(lp, x, n, u1, u2, horizon_eps):
     z = jnp.zeros_like(u1)
     return V.add(x, Vec3(z, z, z)), z, z > 1
 
 
-def sample_parallel(l: LightParams, x: Vec3, n: Vec3, u1: Array, u2: Array, *,
+def sample_parallel(lp: LightParams, x: Vec3, n: Vec3, u1: Array, u2: Array, *,
                     horizon_eps: float = HORIZON_EPS, on_sphere: str = "raise") -> LightSample:
     """Projected ("parallel-plane") sampling of polygonal lights;
     pdf $1/(A_\\parallel\\cos^3\\theta)$. Raises for tables holding spheres unless
     `on_sphere="zero"`."""
-    _check_polygons(l, on_sphere)
-    if l.kinds == (SPHERE,):
-        y, pdf, ok = _sphere_none(l, x, n, u1, u2, horizon_eps)
+    _check_polygons(lp, on_sphere)
+    if lp.kinds == (SPHERE,):
+        y, pdf, ok = _sphere_none(lp, x, n, u1, u2, horizon_eps)
     else:  # one code path serves rectangles and triangles
-        y, pdf, ok = _parallel_poly(l, x, n, u1, u2, horizon_eps)
-        if SPHERE in l.kinds:
-            ok = ok & (l.kind != SPHERE)
+        y, pdf, ok = _parallel_poly(lp, x, n, u1, u2, horizon_eps)
+        if SPHERE in lp.kinds:
+            ok = ok & (lp.kind != SPHERE)
     return _finish(x, y, pdf, ok)
 
 
-def parallel_area(l: LightParams, x: Vec3, n: Vec3, *,
+def parallel_area(lp: LightParams, x: Vec3, n: Vec3, *,
                   horizon_eps: float = HORIZON_EPS) -> Array:
     """Area $A_\\parallel$ of the clipped light polygon projected onto the plane at unit
     distance along `n` (0 when nothing is above the horizon)."""
-    return _projected_polygon(l, x, n, horizon_eps)[4]
+    return _projected_polygon(lp, x, n, horizon_eps)[4]
 
 
-def pdf_parallel(l: LightParams, x: Vec3, n: Vec3, w: Vec3, y: Vec3, *,
+def pdf_parallel(lp: LightParams, x: Vec3, n: Vec3, w: Vec3, y: Vec3, *,
                  horizon_eps: float = HORIZON_EPS, on_sphere: str = "raise") -> Array:
     """Density of `sample_parallel` for `w` hitting the light at `y`."""
-    _check_polygons(l, on_sphere)
-    _, _, _, _, total, delta, ok = _projected_polygon(l, x, n, horizon_eps)
+    _check_polygons(lp, on_sphere)
+    _, _, _, _, total, delta, ok = _projected_polygon(lp, x, n, horizon_eps)
     cos_t = V.dot(w, n)
     h = V.dot(V.sub(y, x), n)
     den = total * cos_t ** 3
     good = ok & (h >= delta) & (den > 0)
-    if SPHERE in l.kinds:
-        good = good & (l.kind != SPHERE)
+    if SPHERE in lp.kinds:
+        good = good & (lp.kind != SPHERE)
     return jnp.where(good, 1.0 / jnp.where(good, den, 1.0), 0.0)
 
 
@@ -671,20 +672,20 @@ _SAMPLERS = {"area": sample_area, "spherical": sample_spherical, "parallel": sam
 _PDFS = {"area": pdf_area, "spherical": pdf_spherical, "parallel": pdf_parallel}
 
 
-def sample(technique: str, l: LightParams, x: Vec3, n: Vec3, u1: Array, u2: Array,
+def sample(technique: str, lp: LightParams, x: Vec3, n: Vec3, u1: Array, u2: Array,
            **kw) -> LightSample:
     """`sample_<technique>` by name (`"area"`, `"spherical"`, `"parallel"`)."""
     try:
         fn = _SAMPLERS[technique]
     except KeyError:
         raise ValueError(f"unknown light technique {technique!r}; expected {TECHNIQUES}") from None
-    return fn(l, x, n, u1, u2, **kw)
+    return fn(lp, x, n, u1, u2, **kw)
 
 
-def pdf(technique: str, l: LightParams, x: Vec3, n: Vec3, w: Vec3, y: Vec3, **kw) -> Array:
+def pdf(technique: str, lp: LightParams, x: Vec3, n: Vec3, w: Vec3, y: Vec3, **kw) -> Array:
     """`pdf_<technique>` by name."""
     try:
         fn = _PDFS[technique]
     except KeyError:
         raise ValueError(f"unknown light technique {technique!r}; expected {TECHNIQUES}") from None
-    return fn(l, x, n, w, y, **kw)
+    return fn(lp, x, n, w, y, **kw)

@@ -23,7 +23,7 @@ STRATEGIES = HEURISTICS + OPTIMAL + ("fan",)
 
 @dataclasses.dataclass(frozen=True)
 class Strategy:
-    """A combination strategy and its parameters (hashable: the jitted update is cached).
+    r"""A combination strategy and its parameters (hashable: the jitted update is cached).
 
     - `beta`: power-heuristic exponent; `cutoff`: cutoff threshold $c$.
     - `ab_heuristic`: weights used to estimate $\hat A, \hat b$ ('balance' or 'power').

@@ -1,0 +1,127 @@
+"""The renderer against Mitsuba 3: converged jaxmis images match Mitsuba's `direct` integrator.
+
+Three small scenes in Mitsuba syntax (`tests/scenes/`) cover sphere, rectangle and triangle-mesh
+lights, diffuse (one- and two-sided), rough conductors (Beckmann and GGX), rough plastic
+(Beckmann and GGX), analytic spheres, rectangles, cubes, a disk, an OBJ mesh, Mitsuba 0.5 and
+3.0 syntax and the transform forms `lookat`, `matrix`, `translate`, `rotate` (axis given as
+`x=`/`y=`/`z=` or `value`) and `scale` (`value` or per axis).
+
+Both renderers run `B` independent batches (different seeds). For each 8x8 block and colour
+channel the block means are compared with a bound derived from the measured noise:
+
+    |mean_jaxmis - mean_mitsuba| <= K * sqrt(var_jaxmis + var_mitsuba)
+
+where `var` is the variance of the block mean of the B-batch average, estimated from the
+per-pixel sample variance across batches: `sum_p s_p^2 / (B * 64^2)` (pixels are independent,
+so a block's estimate has 64 (B - 1) degrees of freedom). K = 4: with 3 scenes x 12 blocks x
+3 channels = 108 comparisons, a Gaussian false alarm has probability ~0.7 %; the seeds are
+fixed, so the test is deterministic. Image means (over all pixels and channels) must agree
+within 1 %.
+
+Mitsuba runs in `scalar_rgb` (works as installed); the module is skipped without mitsuba.
+Light technique: jaxmis uses the one Mitsuba uses, 'spherical' (cone) for spheres, 'area'
+(uniform position) for rectangles and triangles; each scene has one kind of light.
+"""
+
+import pathlib
+import warnings
+
+import numpy as np
+import pytest
+
+mi = pytest.importorskip("mitsuba")
+try:
+    mi.set_variant("scalar_rgb")
+except Exception as e:  # pragma: no cover - a broken mitsuba install
+    pytest.skip(f"mitsuba scalar_rgb unavailable: {e}", allow_module_level=True)
+
+from jaxmis.mitsuba import SceneFileWarning, load_scene  # noqa: E402
+from jaxmis.render.render import RenderConfig, render  # noqa: E402
+
+SCENES = pathlib.Path(__file__).parent / "scenes"
+BLOCK = 8
+K = 4.0
+MEAN_TOLERANCE = 0.01
+BATCHES = 4
+
+# scene file -> (jaxmis light technique, jaxmis spp per batch, Mitsuba spp per batch)
+CASES = {
+    "spheres_v05.xml": ("spherical", 128, 512),
+    "box_area_v3.xml": ("area", 128, 512),
+    "meshlight_v05.xml": ("area", 128, 512),
+}
+
+
+def _mitsuba_batches(path: pathlib.Path, spp: int) -> np.ndarray:
+    scene = mi.load_file(str(path))
+    integrator = mi.load_dict({"type": "direct", "emitter_samples": 1, "bsdf_samples": 1})
+    return np.stack([np.array(mi.render(scene, integrator=integrator, spp=spp, seed=1000 + b),
+                              dtype=np.float64)[..., :3] for b in range(BATCHES)])
+
+
+def _jaxmis_batches(path: pathlib.Path, technique: str, spp: int) -> np.ndarray:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", SceneFileWarning)  # these scenes load without caveats
+        scene = load_scene(path)
+    out = []
+    for b in range(BATCHES):
+        cfg = RenderConfig(strategy="power", techniques=("bsdf", technique), spp=spp, seed=b)
+        out.append(np.asarray(render(scene, cfg, progress=False).image, np.float64))
+    return np.stack(out)
+
+
+def block_stats(batches: np.ndarray, block: int = BLOCK):
+    """Block means `[H/b, W/b, 3]` of the batch average and their variances, from the
+    per-pixel sample variance across batches."""
+    n, h, w, c = batches.shape
+    mean = batches.mean(0)
+    var_pix = batches.var(0, ddof=1) / n  # variance of each pixel's batch average
+    shape = (h // block, block, w // block, block, c)
+    means = mean[:h // block * block, :w // block * block].reshape(shape).mean((1, 3))
+    var = var_pix[:h // block * block, :w // block * block].reshape(shape).sum((1, 3))
+    return means, var / block**4
+
+
+@pytest.fixture(scope="module", params=sorted(CASES))
+def rendered(request):
+    name = request.param
+    technique, jx_spp, mi_spp = CASES[name]
+    path = SCENES / name
+    return name, _jaxmis_batches(path, technique, jx_spp), _mitsuba_batches(path, mi_spp)
+
+
+def test_image_means_match(rendered):
+    name, jx, ref = rendered
+    m_jx, m_ref = jx.mean(), ref.mean()
+    assert m_ref > 0
+    rel = (m_jx - m_ref) / m_ref
+    assert abs(rel) < MEAN_TOLERANCE, (
+        f"{name}: image mean jaxmis {m_jx:.6g} vs Mitsuba {m_ref:.6g} ({100 * rel:+.2f} %)")
+
+
+def test_block_means_match(rendered):
+    name, jx, ref = rendered
+    mj, vj = block_stats(jx)
+    mr, vr = block_stats(ref)
+    sigma = np.sqrt(vj + vr)
+    # blocks without noise in either renderer (all background, or constant emission) must
+    # agree to float32 rounding
+    bound = K * sigma + 1e-5 * np.maximum(np.abs(mr), 1e-3)
+    z = np.abs(mj - mr) / np.maximum(sigma, 1e-30)
+    bad = np.argwhere(np.abs(mj - mr) > bound)
+    assert not len(bad), (
+        f"{name}: {len(bad)} of {z.size} block means differ by more than {K} sigma; worst "
+        + "; ".join(f"block (row {i}, col {j}, ch {c}): jaxmis {mj[i, j, c]:.5g}, Mitsuba "
+                    f"{mr[i, j, c]:.5g}, z = {z[i, j, c]:.1f}" for i, j, c in bad[:5]))
+
+
+def test_block_stats_detects_a_bias():
+    """The block test is not vacuous: a 3 % bias in one block at this noise level fails it."""
+    rng = np.random.default_rng(0)
+    a = 1.0 + 0.05 * rng.standard_normal((BATCHES, 24, 32, 3))
+    b = 1.0 + 0.05 * rng.standard_normal((BATCHES, 24, 32, 3))
+    b[:, :8, :8] *= 1.03
+    ma, va = block_stats(a)
+    mb, vb = block_stats(b)
+    z = np.abs(ma - mb) / np.sqrt(va + vb)
+    assert z[0, 0].min() > K and z.reshape(-1, 3)[1:].max() < K
