@@ -28,8 +28,6 @@ from jaxmis import estimators, fit, io, solve, toy, weights  # noqa: E402
 HERE = Path(__file__).resolve().parent
 BUDGETS = (2, 4, 8, 16, 32, 64, 128, 256)
 COST = (1.0, 2.0, 4.0)  # per-sample cost of each technique (allocation)
-PRACTICAL = ("direct", "progressive", "fan", "owen_zhou")
-EMPIRICAL = ("balance", "optimal", *PRACTICAL)  # fixed weights: sanity checks of the exact
 
 
 def random_problem(rng: np.random.Generator, index: int) -> dict:
@@ -83,8 +81,9 @@ def record(result, seconds):
     value = result.value
     if isinstance(value, fit.LearnedParams):
         value = {"a": value.a, "B": value.B}
-    return {"value": jax.tree.map(np.asarray, value), "status": fit.FitStatus(int(result.status)).name,
-            "steps": int(result.steps), "objective": float(result.objective), "seconds": seconds}
+    return {"value": jax.tree.map(np.asarray, value),
+            "status": fit.FitStatus(int(result.status)).name, "steps": int(result.steps),
+            "objective": float(result.objective), "seconds": seconds}
 
 
 def timed(fn, *args, **kwargs):

@@ -127,7 +127,10 @@ def sample_nodes(
 ) -> Nodes:
     r"""Nodes from MIS samples (`jaxmis.estimators` layout; `f` may have a trailing channel
     axis, e.g. RGB) with the balance measure $1 / (T \sum_k n_k p_k)$: sample estimates of the
-    integrals. Samples where every density is zero get measure 0."""
+    integrals. Samples where every density is zero get measure 0. With few samples a
+    heuristic's estimated variance (`weights_variance`) can come out negative: its
+    $(\int w_i f)^2$ term is the square of an estimate.
+    """
     pdfs = jnp.asarray(pdfs)
     f = jnp.asarray(f, dtype=pdfs.dtype)
     channels = f.ndim == pdfs.ndim
@@ -331,8 +334,8 @@ def fit_alpha(
                 r = nodes.f - nodes.pdfs @ alpha_of(y, args)
                 return (root[:, None] * r / jnp.sqrt(args[2])).ravel()
 
-            solver = (optx.LevenbergMarquardt(rtol=rtol, atol=atol)
-                      if method == "levenberg_marquardt" else optx.GaussNewton(rtol=rtol, atol=atol))
+            kind = optx.LevenbergMarquardt if method == "levenberg_marquardt" else optx.GaussNewton
+            solver = kind(rtol=rtol, atol=atol)
             sol = optx.least_squares(residuals, solver, y0, args, max_steps=max_steps,
                                      adjoint=adjoint, throw=False)
         alpha = alpha_out(alpha_of(sol.value, args))

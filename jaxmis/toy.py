@@ -348,9 +348,6 @@ class Rule(NamedTuple):
     weights: Float[Array, " nodes"]
 
 
-Switches = Callable[[Array], Array]  # x [...] -> [..., K]; weights jump where one changes sign
-
-
 @eqx.filter_jit
 def quadrature_rule(
     problem: Problem,
@@ -358,7 +355,7 @@ def quadrature_rule(
     order: int = 20,
     pieces: int = 16,
     spreads: tuple[float, ...] = SPREADS,
-    switches: Switches | None = None,
+    cutoff: float | None = None,
 ) -> Rule:
     r"""Composite Gauss–Legendre rule of `order` nodes per interval.
 
@@ -367,9 +364,9 @@ def quadrature_rule(
     densities jump), clipped to the domain. Their number is fixed by the problem's shape, so
     the rule is jittable and differentiable in the parameters.
 
-    `switches` marks further discontinuities (of the cutoff and maximum weights, see
-    `heuristic_switches`): in every interval whose ends give a switch opposite signs, its root
-    is found by bisection and added as a breakpoint (without derivatives).
+    With `cutoff` = $c$, the rule is also refined where the weights of the cutoff (threshold
+    $c$) and maximum heuristics jump: where $q_i - c\,q_{\max}$ or $q_i - q_k$ changes sign
+    within an interval, the root is bisected and added as a breakpoint (without derivatives).
     """
     a, b = problem.domain[0], problem.domain[1]
     dtype = problem.domain.dtype
@@ -385,7 +382,8 @@ def quadrature_rule(
         ]
     )
     points = jnp.sort(jnp.clip(points, a, b))
-    if switches is not None:
+    if cutoff is not None:
+        switches = functools.partial(_switches, problem, cutoff)
         points = jnp.sort(jnp.concatenate([points, _switch_points(points, switches)]))
     t, w = np.polynomial.legendre.leggauss(order)
     lo, hi = points[:-1, None], points[1:, None]
@@ -393,15 +391,22 @@ def quadrature_rule(
     return Rule(nodes.ravel(), (0.5 * (hi - lo) * w).ravel())
 
 
+def _switches(problem, c, x):
+    """Functions whose sign changes are the jumps of the cutoff and maximum weights."""
+    q = jnp.asarray(problem.counts, dtype=problem.domain.dtype) * problem.pdfs(x)
+    i, k = np.triu_indices(len(problem.counts), 1)
+    return jnp.concatenate([q - c * jnp.max(q, axis=-1, keepdims=True), q[..., i] - q[..., k]], -1)
+
+
 def _switch_points(points, switches, steps=60):
     """Per interval and switch: the bisected root where the ends differ in sign, else the
     interval's midpoint."""
     points = jax.lax.stop_gradient(points)
-    lo, hi = points[:-1], points[1:]
-    s_lo = switches(lo)
-    cross = s_lo * switches(hi) < 0
-    lo = jnp.broadcast_to(lo[:, None], cross.shape)
-    hi = jnp.broadcast_to(hi[:, None], cross.shape)
+    at_points = switches(points)
+    s_lo = at_points[:-1]
+    cross = s_lo * at_points[1:] < 0
+    lo = jnp.broadcast_to(points[:-1, None], cross.shape)
+    hi = jnp.broadcast_to(points[1:, None], cross.shape)
     own = jnp.eye(cross.shape[-1], dtype=bool)
 
     def bisect(_, bounds):
@@ -415,29 +420,6 @@ def _switch_points(points, switches, steps=60):
     return jnp.where(cross, 0.5 * (lo + hi), 0.5 * (lo + hi)[:, :1]).ravel()
 
 
-def heuristic_switches(problem: Problem, name: str, *, c: float = 0.1) -> Switches | None:
-    r"""Where the `name` heuristic's weights jump: $q_i - c\,q_{\max}$ (cutoff),
-    $q_i - q_k$ for $i < k$ (maximum); None for the continuous ones."""
-    counts = jnp.asarray(problem.counts, dtype=problem.domain.dtype)
-    n = len(problem.counts)
-    if name == "cutoff":
-
-        def switches(x):
-            q = counts * problem.pdfs(x)
-            return q - c * jnp.max(q, axis=-1, keepdims=True)
-
-        return switches
-    if name == "maximum":
-        i, k = np.triu_indices(n, 1)
-
-        def switches(x):
-            q = counts * problem.pdfs(x)
-            return q[..., i] - q[..., k]
-
-        return switches
-    return None
-
-
 def _ratio(num, den):
     """`num / den`, 0 where `num == 0`, inf where only `den == 0` (double-where safe)."""
     ok = den > 0
@@ -445,21 +427,58 @@ def _ratio(num, den):
     return jnp.where(num == 0, 0.0, value)
 
 
-def _at_nodes(problem, rule):
+class _Values(NamedTuple):
+    """Everything at the nodes of a rule."""
+
+    weights: Array  # [Q]
+    f: Array  # [Q]
+    p: Array  # [Q, N]
+    d: Array  # [Q], sum_i n_i p_i
+    counts: Array  # [N]
+
+    def integrate(self, values):
+        """$\\sum_q w_q$ `values[q, ...]`; empty intervals add 0 even where values are inf.
+
+        Only non-finite values are masked: the weights of empty intervals between tied
+        breakpoints still carry derivatives."""
+        w = self.weights.reshape(self.weights.shape + (1,) * (values.ndim - 1))
+        return jnp.sum(w * jnp.where((w == 0) & ~jnp.isfinite(values), 0.0, values), axis=0)
+
+
+def _values(problem, rule):
     rule = quadrature_rule(problem) if rule is None else rule
     counts = jnp.asarray(problem.counts, dtype=rule.nodes.dtype)
     p = problem.pdfs(rule.nodes)
-    return rule, problem.f(rule.nodes), p, jnp.sum(counts * p, axis=-1), counts
+    return _Values(rule.weights, problem.f(rule.nodes), p, p @ counts, counts)
+
+
+def _system(v):
+    g = v.weights * _weights._safe_divide(1.0, v.d)
+    return jnp.einsum("q,qi,qk->ik", g, v.p, v.p), jnp.einsum("q,q,qi->i", g, v.f, v.p)
+
+
+def _cv_variance(v, alpha):
+    return v.integrate(_ratio((v.f - v.p @ alpha) ** 2, v.d))
+
+
+def _mis_variance(v, w):
+    wf = w * v.f[:, None]
+    second, first = v.integrate(_ratio(wf**2, v.p)), v.integrate(wf)
+    unbiased = jnp.all(jnp.abs(jnp.sum(wf, axis=-1) - v.f) <= 1e-9 * jnp.abs(v.f))
+    return jnp.where(unbiased, jnp.sum((second - first**2) / v.counts), jnp.inf)
+
+
+def _technique_variances(v):
+    return (v.integrate(_ratio(v.f[:, None] ** 2, v.p)) - v.integrate(v.f) ** 2) / v.counts
 
 
 @eqx.filter_jit
 def exact_system(
     problem: Problem, rule: Rule | None = None
 ) -> tuple[Float[Array, "techniques techniques"], Float[Array, " techniques"]]:
-    r"""$A_{ik} = \int p_i p_k / \sum_j n_j p_j$ and $b_i = \int f p_i / \sum_j n_j p_j$."""
-    rule, f, p, d, _ = _at_nodes(problem, rule)
-    g = rule.weights * _weights._safe_divide(1.0, d)
-    return jnp.einsum("q,qi,qk->ik", g, p, p), jnp.einsum("q,q,qi->i", g, f, p)
+    r"""$A_{ik} = \int p_i p_k / \sum_j n_j p_j$ and $b_i = \int f p_i / \sum_j n_j p_j$
+    (`rule`: `quadrature_rule(problem)` if None, also below)."""
+    return _system(_values(problem, rule))
 
 
 @eqx.filter_jit
@@ -471,42 +490,40 @@ def cv_variance(
 
     Minimal, and equal to the optimal-weights variance, at $A\alpha = b$.
     """
-    rule, f, p, d, _ = _at_nodes(problem, rule)
-    residual = f - p @ jnp.asarray(alpha, dtype=p.dtype)
-    return jnp.sum(rule.weights * _ratio(residual**2, d))
+    v = _values(problem, rule)
+    return _cv_variance(v, jnp.asarray(alpha, dtype=v.p.dtype))
 
 
 WeightRule = Callable[[Array, Array], Array]  # (pdfs [..., N], f [...]) -> weights [..., N]
 
 
 @eqx.filter_jit
-def mis_variance(problem: Problem, weight_fn: WeightRule, rule: Rule | None = None) -> Float[Array, ""]:
+def mis_variance(
+    problem: Problem, weight_fn: WeightRule, rule: Rule | None = None
+) -> Float[Array, ""]:
     r"""Variance of the multi-sample MIS estimator (one iteration) with any weights:
     $\sum_i \frac{1}{n_i}\left[\int w_i^2 f^2 / p_i - (\int w_i f)^2\right]$.
 
     inf if the estimator is biased, i.e. $\sum_i w_i \ne 1$ at a node where $f \ne 0$, or
-    $w_i f \ne 0$ where $p_i = 0$.
+    $w_i f \ne 0$ where $p_i = 0$. Discontinuous weights need a rule refined at their jumps
+    (`quadrature_rule(..., cutoff=c)` for cutoff and maximum).
 
     **Arguments:**
     - `weight_fn(pdfs, f)`: the weights of all techniques, e.g.
-      `lambda p, f: jaxmis.weights.balance(p, problem.counts)`.
+      `lambda p, f: jaxmis.weights.balance(p, problem.counts)` (a static argument: a new
+      function object recompiles).
     """
-    rule, f, p, _, counts = _at_nodes(problem, rule)
-    wf = weight_fn(p, f) * f[:, None]
-    second = jnp.sum(rule.weights[:, None] * _ratio(wf**2, p), axis=0)
-    first = jnp.sum(rule.weights[:, None] * wf, axis=0)
-    variance = jnp.sum((second - first**2) / counts)
-    unbiased = jnp.all(jnp.abs(jnp.sum(wf, axis=-1) - f) <= 1e-9 * jnp.abs(f))
-    return jnp.where(unbiased, variance, jnp.inf)
+    v = _values(problem, rule)
+    return _mis_variance(v, weight_fn(v.p, v.f))
 
 
 @eqx.filter_jit
-def technique_variances(problem: Problem, rule: Rule | None = None) -> Float[Array, " techniques"]:
+def technique_variances(
+    problem: Problem, rule: Rule | None = None
+) -> Float[Array, " techniques"]:
     r"""Each technique alone with its $n_i$ samples: $\frac{1}{n_i}(\int f^2/p_i - F^2)$; inf
     where its support misses part of $f$."""
-    rule, f, p, _, counts = _at_nodes(problem, rule)
-    second = jnp.sum(rule.weights[:, None] * _ratio(f[:, None] ** 2, p), axis=0)
-    return (second - jnp.sum(rule.weights * f) ** 2) / counts
+    return _technique_variances(_values(problem, rule))
 
 
 class Exact(NamedTuple):
@@ -529,31 +546,31 @@ def heuristic_weights(*, beta: float = 2.0, c: float = 0.1) -> dict[str, _est.We
 
 
 @eqx.filter_jit
-def exact_variances(problem: Problem, *, beta: float = 2.0, c: float = 0.1, order: int = 20) -> Exact:
+def exact_variances(
+    problem: Problem, *, beta: float = 2.0, c: float = 0.1, order: int = 20
+) -> Exact:
     r"""$F$, the exact $\alpha$ and the variance of every weighting in `EXACT`.
 
-    The best technique is the one with the lowest `technique_variances`; its variance is
-    that minimum. Jittable and differentiable (not with respect to `beta`, `c`).
+    One rule, `quadrature_rule(problem, order=order, cutoff=c)`, serves every quantity. The
+    best technique is the one with the lowest `technique_variances`; its variance is that
+    minimum. Jittable and differentiable (not with respect to `beta`, `c`).
 
     **Arguments:**
     - `problem`: the problem.
     - `beta`: power-heuristic exponent; `c`: cutoff threshold.
-    - `order`: Gauss–Legendre nodes per interval (`quadrature_rule`; cutoff and maximum use
-      rules refined at their switches).
+    - `order`: Gauss–Legendre nodes per interval.
 
     **Returns:** `Exact(integral, alpha, variance, technique_variance)`.
     """
-    rule = quadrature_rule(problem, order=order)
-    A, b = exact_system(problem, rule)
-    alpha = _solve.solve_alpha(A, b)
-    alone = technique_variances(problem, rule)
-    variance = {}
-    for name, fn in heuristic_weights(beta=beta, c=c).items():
-        switches = heuristic_switches(problem, name, c=c)
-        own = rule if switches is None else quadrature_rule(problem, order=order, switches=switches)
-        variance[name] = mis_variance(problem, lambda p, f, fn=fn: fn(p, problem.counts), own)
+    v = _values(problem, quadrature_rule(problem, order=order, cutoff=c))
+    alpha = _solve.solve_alpha(*_system(v))
+    alone = _technique_variances(v)
+    variance = {
+        name: _mis_variance(v, fn(v.p, v.counts))
+        for name, fn in heuristic_weights(beta=beta, c=c).items()
+    }
     variance["best_technique"] = jnp.min(alone)
-    variance["optimal"] = cv_variance(problem, alpha.alpha, rule)
+    variance["optimal"] = _cv_variance(v, alpha.alpha)
     return Exact(integral(problem), alpha, variance, alone)
 
 

@@ -35,6 +35,13 @@ RECT_LIGHTS = (
     ((1.2, 0.0, 1.5), (0.4, 0.3), 1.0),
     ((-0.8, 0.9, 0.8), (0.2, 0.25), 0.5),
 )
+# Lights seen at grazing angles (elevation ~ 6-10 degrees): same scene structure as
+# RECT_LIGHTS (so the same compiled kernels), a hard case for shadow-ray offsets.
+GRAZING_LIGHTS = (
+    ((2.0, 0.0, 0.2), (0.2, 0.2), 1.0),
+    ((0.0, -2.0, 0.3), (0.3, 0.15), 2.0),
+    ((-1.5, 1.5, 0.35), (0.25, 0.25), 4.0),
+)
 SPHERE_LIGHT = ((0.3, -0.2, 1.2), 0.4, 3.0)  # center, radius, radiance
 
 

@@ -48,7 +48,7 @@ BATCHES = 4
 CASES = {
     "spheres_v05.xml": ("spherical", 128, 512),
     "box_area_v3.xml": ("area", 128, 512),
-    "meshlight_v05.xml": ("area", 128, 512),
+    "meshlight_v05.xml": ("area", 192, 512),
 }
 
 

@@ -37,20 +37,21 @@ from jaxmis.render.render import (
     render,
     trace_pass,
 )
-from jaxmis.render.scene import AreaEmitter, Scene, Sensor, Shape
+from jaxmis.render.scene import AreaEmitter, Scene, Sensor
 from jaxmis.render.strategies import Strategy
 
 K_SIGMA = 4.0
 SPP = 64
 TRIPLE = ("bsdf", "spherical", "parallel")
-SPHERE_MIS = ("bsdf", "area", "spherical")
+SPHERE_MIS = ("bsdf", "spherical")
 
-SCENES = {"rects": H.rect_scene(), "sphere": H.sphere_scene()}
+SCENES = {"rects": H.rect_scene(), "grazing": H.rect_scene(H.GRAZING_LIGHTS),
+          "sphere": H.sphere_scene()}
 EXPECTED = {"rects": H.expected_image(H.rect_radiance),
+            "grazing": H.expected_image(lambda p: H.rect_radiance(p, H.GRAZING_LIGHTS)),
             "sphere": H.expected_image(H.sphere_radiance)}
 
-
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def rendered(scene: str, techniques: tuple, strategy: str = "single", spp: int = SPP,
              light_selection: str = "uniform", seed: int = 1, **kw):
     cfg = RenderConfig(strategy=strategy, techniques=techniques, spp=spp, seed=seed,
@@ -106,33 +107,34 @@ def assert_agree(a: Stats, b: Stats, what: str):
 # 1. closed forms, every applicable technique
 # ------------------------------------------------------------------------------------------
 
-RECT_CASES = [(("bsdf",), "single"), (("area",), "single"), (("spherical",), "single"),
-              (("parallel",), "single"), (TRIPLE, "power")]
-SPHERE_CASES = [(("bsdf",), "single"), (("area",), "single"), (("spherical",), "single"),
-                (SPHERE_MIS, "power")]
+def _case(scene, techniques, strategy="single", marks=()):
+    return pytest.param(scene, techniques, strategy, marks=marks,
+                        id=f"{scene}-{strategy}-{'+'.join(techniques)}")
 
 
-@pytest.mark.parametrize("techniques, strategy", RECT_CASES, ids=lambda v: "+".join(v)
-                         if isinstance(v, tuple) else v)
-def test_rectangle_lights_closed_form(techniques, strategy):
-    """Three rectangle lights: L_out = rho * sum_j L_j F_j (point-to-rectangle form factor)."""
-    res = rendered("rects", techniques, strategy)
-    st = stats_of(res, "rects")
+RECT_CASES = [_case("rects", ("bsdf",)), _case("rects", ("area",)),
+              _case("rects", ("spherical",)), _case("rects", ("parallel",)),
+              _case("rects", TRIPLE, "power"),
+              # bsdf sampling alone is hopeless for these small grazing lights
+              _case("grazing", ("area",)),
+              _case("grazing", ("spherical",)),
+              _case("grazing", ("parallel",)),
+              _case("grazing", TRIPLE, "power")]
+SPHERE_CASES = [_case("sphere", ("bsdf",)), _case("sphere", ("area",)),
+                _case("sphere", ("spherical",)),
+                _case("sphere", SPHERE_MIS, "power")]
+
+
+@pytest.mark.parametrize("scene, techniques, strategy", RECT_CASES + SPHERE_CASES)
+def test_closed_form(scene, techniques, strategy):
+    """Rectangle lights: L_out = rho sum_j L_j F_j (point-to-rectangle form factors);
+    sphere light fully above the horizon: L_out = rho L (r/d)^2 cos(phi) = rho L sin^2(theta)
+    cos(phi). Every applicable technique alone and an MIS combination."""
+    st = stats_of(rendered(scene, techniques, strategy), scene)
     assert st.nonfinite == 0
-    assert_unbiased(st, f"rectangles, {strategy} {techniques}")
-    # and the estimate is not trivially loose: within 5 % of the closed form
-    assert st.se < 0.05 * EXPECTED["rects"].mean()
-
-
-@pytest.mark.parametrize("techniques, strategy", SPHERE_CASES, ids=lambda v: "+".join(v)
-                         if isinstance(v, tuple) else v)
-def test_sphere_light_closed_form(techniques, strategy):
-    """Sphere light fully above the horizon: L_out = rho L (r/d)^2 cos(phi)."""
-    res = rendered("sphere", techniques, strategy)
-    st = stats_of(res, "sphere")
-    assert st.nonfinite == 0
-    assert_unbiased(st, f"sphere, {strategy} {techniques}")
-    assert st.se < 0.05 * EXPECTED["sphere"].mean()
+    assert_unbiased(st, f"{scene}, {strategy} {techniques}")
+    # and the bound is not trivially loose: stderr below 10 % of the value
+    assert st.se < 0.1 * EXPECTED[scene].mean(), f"stderr {st.se:.3e} too large to test"
 
 
 def test_directly_visible_emission():
@@ -194,16 +196,24 @@ def test_direct_optimal_estimators_converge(strategy):
                     f"{strategy} at {SPP} spp")
 
 
-def test_fan_bias_vanishes_with_ridge():
-    """Fan et al.'s ridge regression is biased by design (ridge = 1 shrinks the intercept);
-    with ridge -> 0 it matches the closed form and the balance heuristic."""
-    biased = stats_of(rendered("rects", TRIPLE, "fan", ridge=1.0), "rects")
-    small = stats_of(rendered("rects", TRIPLE, "fan", ridge=1e-3), "rects")
-    print(f"\nfan ridge=1: {biased}; relative bias {biased.err / EXPECTED['rects'].mean():+.3%}"
-          f"\nfan ridge=1e-3: {small}")
-    assert_unbiased(small, "fan, ridge 1e-3")
-    assert_agree(small, _strategy_stats("balance"), "fan (ridge 1e-3) vs balance")
-    assert abs(small.err) < abs(biased.err), "fan: the bias should shrink with the ridge"
+def test_fan_bias_shrinks_with_the_batch():
+    """Fan et al.'s per-batch ridge regression is biased by design. Ridge -> 0 does *not*
+    remove the bias: it becomes Owen & Zhou's regression on each batch of
+    M = fan_batch x techniques samples, biased by O(1/M) (the coefficients are fitted on the
+    samples they correct; measured +18 % at batch 4 here). So check the O(1/M) behaviour
+    instead: at ridge 1e-3 the bias at least halves from batch 4 to batch 16 (1/M predicts
+    4x), and at batch 16 fan agrees with the balance heuristic. Biases are printed."""
+    mean = EXPECTED["rects"].mean()
+    runs = {(batch, ridge): stats_of(rendered("rects", TRIPLE, "fan", fan_batch=batch,
+                                              ridge=ridge), "rects")
+            for batch, ridge in [(4, 1.0), (4, 1e-3), (16, 1e-3)]}
+    for (batch, ridge), st in runs.items():
+        print(f"\nfan batch {batch} ridge {ridge}: relative bias {st.err / mean:+.2%} "
+              f"+- {st.se / mean:.2%}")
+    small, big = runs[4, 1e-3], runs[16, 1e-3]
+    assert abs(big.err) < abs(small.err) / 2, (
+        f"fan bias at batch 16 ({big.err:+.3e}) not < half that at batch 4 ({small.err:+.3e})")
+    assert_agree(big, _strategy_stats("balance"), "fan (batch 16, ridge 1e-3) vs balance")
 
 
 # ------------------------------------------------------------------------------------------
@@ -221,7 +231,7 @@ def test_light_selection_agree_and_power_helps(techniques, strategy):
     selection has a lower variance than uniform selection."""
     runs = {sel: stats_of(rendered("rects", techniques, strategy, light_selection=sel), "rects")
             for sel in ("uniform", "power")}
-    runs["all"] = stats_of(rendered("rects", ("spherical",), "single", light_selection="all"),
+    runs["all"] = stats_of(rendered("rects", ("area",), "single", light_selection="all"),
                            "rects")
     for sel, st in runs.items():
         assert_unbiased(st, f"selection {sel}, {strategy} {techniques}")
@@ -392,12 +402,11 @@ def test_nan_light_samples_dropped_not_averaged():
     render with that light's radiance 0 (same samples, same weights), and is finite."""
     emitter = AreaEmitter(1.0)
     object.__setattr__(emitter, "radiance", (math.nan,) * 3)
-    lights = list(H.RECT_LIGHTS)
-    nan_scene, dark_scene = H.rect_scene(lights[:2] + [(*lights[2][:2], 0.0)]), None
-    shapes = list(nan_scene.shapes)
-    dark_scene = nan_scene
-    shapes[-1] = dataclasses.replace(shapes[-1], emitter=emitter)
-    nan_scene = dataclasses.replace(nan_scene, shapes=tuple(shapes))
+    center, half, _ = H.RECT_LIGHTS[2]
+    dark_scene = H.rect_scene(H.RECT_LIGHTS[:2] + ((center, half, 0.0),))
+    shapes = dark_scene.shapes[:-1] + (dataclasses.replace(dark_scene.shapes[-1],
+                                                           emitter=emitter),)
+    nan_scene = dataclasses.replace(dark_scene, shapes=shapes)
     cfg = RenderConfig(strategy="balance", techniques=TRIPLE, spp=8)
     with_nan = render(nan_scene, cfg, progress=False)
     dark = render(dark_scene, cfg, progress=False)

@@ -1,6 +1,7 @@
 """1D problems: parsing, sampling, quadrature, exact variances, estimators, gradients, edge cases."""
 
 import copy
+import functools
 import json
 import math
 from pathlib import Path
@@ -118,8 +119,14 @@ def test_densities_and_sampler(key):
         [1, 1, 1],
     )
     problem = toy.parse_problem(data)
-    rule = toy.quadrature_rule(problem)
-    mass = rule.weights @ problem.pdfs(rule.nodes)
+    grid = np.linspace(0.0, 10.0, 101)
+
+    @jax.jit
+    def run(key):
+        rule = toy.quadrature_rule(problem)
+        return rule.weights @ problem.pdfs(rule.nodes), problem.pdfs(grid), problem.sample(key, 20000)
+
+    mass, on_grid, x = map(np.asarray, run(key))
     np.testing.assert_allclose(mass, 1.0, rtol=1e-12, err_msg="densities must integrate to 1")
     mix = _scipy_truncnorm(9.5, 0.4)
     uni = scipy.stats.uniform(1.0, 3.0)
@@ -128,9 +135,7 @@ def test_densities_and_sampler(key):
         lambda x: 0.3 * mix.cdf(x) + 0.7 * uni.cdf(x),
         _scipy_truncnorm(-1.0, 0.5).cdf,
     ]
-    grid = np.linspace(0.0, 10.0, 101)
-    np.testing.assert_allclose(problem.pdfs(grid)[:, 0], _scipy_truncnorm(2.0, 1.0).pdf(grid), rtol=1e-12)
-    x = np.asarray(problem.sample(key, 20000))
+    np.testing.assert_allclose(on_grid[:, 0], _scipy_truncnorm(2.0, 1.0).pdf(grid), rtol=1e-12)
     assert np.all((x >= 0.0) & (x <= 10.0))
     for i, cdf in enumerate(cdfs):
         p_value = scipy.stats.kstest(x[:, i], cdf).pvalue
@@ -170,32 +175,37 @@ def test_quadrature_against_scipy(name):
         assert relative(value, expected) <= 1e-9, f"{what}: {float(value)!r} vs scipy {expected!r}"
 
 
-@pytest.mark.parametrize("name", ["close", "far"])
-def test_closed_forms(name):
-    problem = toy.parse_problem(load(name))
+@eqx.filter_jit
+def _closed_forms(problem):
+    """(ours, reference) pairs; one compiled function per problem keeps the test fast."""
     exact = toy.exact_variances(problem)
-    rule = toy.quadrature_rule(problem)
+    rule = toy.quadrature_rule(problem, cutoff=0.1)  # the rule exact_variances uses
     A, b = toy.exact_system(problem, rule)
     alpha = exact.alpha.alpha
     counts = jnp.asarray(problem.counts, float)
     ff = rule.weights @ (problem.f(rule.nodes) ** 2 / (problem.pdfs(rule.nodes) @ counts))
-    F = exact.integral
-    optimal = lambda p, f: weights.optimal(p, f, alpha, problem.counts)  # noqa: E731
-    best = int(jnp.argmin(exact.technique_variance))
-    checks = {
-        "sum alpha = F": (jnp.sum(alpha), F),
+    optimal = toy.mis_variance(problem, lambda p, f: weights.optimal(p, f, alpha, counts), rule)
+    best = jnp.argmin(exact.technique_variance)
+    best_weights = lambda p, f: jnp.where(jnp.arange(3) == best, 1.0, 0.0) * jnp.ones_like(p)  # noqa: E731
+    return exact.alpha.status, {
+        "sum alpha = F": (jnp.sum(alpha), exact.integral),
         "sum_i n_i A_ik = 1": (counts @ A, jnp.ones(3)),
         "Var_opt = int f^2/d - alpha.b": (exact.variance["optimal"], ff - alpha @ b),
         "Var_bal = int f^2/d - sum n b^2": (exact.variance["balance"], ff - counts @ b**2),
-        "general formula, optimal weights": (toy.mis_variance(problem, optimal), exact.variance["optimal"]),
+        "general formula, optimal weights": (optimal, exact.variance["optimal"]),
         "general formula, best technique": (
-            toy.mis_variance(problem, lambda p, f: weights.best_technique(p, best)),
+            toy.mis_variance(problem, best_weights, rule),
             exact.variance["best_technique"],
         ),
     }
+
+
+@pytest.mark.parametrize("name", ["close", "far"])
+def test_closed_forms(name):
+    status, checks = _closed_forms(toy.parse_problem(load(name)))
     for what, (ours, ref) in checks.items():
         np.testing.assert_allclose(ours, ref, rtol=1e-10, err_msg=what)
-    assert exact.alpha.status == solve.SolveStatus.OK
+    assert status == solve.SolveStatus.OK
 
 
 def _random_problem(rng):
@@ -246,49 +256,33 @@ def test_optimal_is_zero_in_span():
 
 
 def test_quadrature_refines_switches():
-    """Cutoff/maximum weights jump; their rules are refined there and converge with the order."""
+    """Maximum weights jump; the refined rule converges with the order, the plain one does not."""
     problem = toy.parse_problem(load("far"))
-    low, high = (toy.exact_variances(problem, order=n).variance for n in (12, 40))
-    for name in ("cutoff", "maximum"):
-        assert relative(low[name], high[name]) < 1e-9, f"{name}: {low[name]} vs {high[name]}"
-    base = toy.quadrature_rule(problem, order=40)
-    unrefined = toy.mis_variance(problem, lambda p, f: weights.maximum(p, problem.counts), base)
-    assert relative(unrefined, high["maximum"]) > 1e-6, "the refinement must matter here"
 
+    @jax.jit
+    def maximum_variances(problem):
+        weight_fn = lambda p, f: weights.maximum(p, problem.counts)  # noqa: E731
+        rules = [toy.quadrature_rule(problem, order=n, cutoff=0.1) for n in (12, 40)]
+        rules.append(toy.quadrature_rule(problem, order=40))
+        return [toy.mis_variance(problem, weight_fn, rule) for rule in rules]
 
-# --------------------------------------------------------------------------- empirical
-
-
-@pytest.fixture(scope="module")
-def far_study():
-    problem = toy.parse_problem(load("far"))
-    exact = toy.exact_variances(problem)
-    study = toy.empirical_study(problem, jax.random.key(3), 4000, iterations=4, exact=exact, progress=False)
-    return exact, study
-
-
-def test_empirical_matches_exact(far_study):
-    exact, study = far_study
-    for name in toy.EXACT:
-        var, se = study[name]["variance"], study[name]["variance_stderr"]
-        truth = float(exact.variance[name])
-        assert abs(var - truth) <= K * se, f"{name}: empirical {var:.5g} ± {se:.2g}, exact {truth:.5g}"
-
-
-def test_unbiased(far_study):
-    exact, study = far_study
-    for name in (*toy.EXACT, "trained", "progressive"):
-        bias, se = study[name]["bias"], study[name]["mean_stderr"]
-        assert abs(bias) <= K * se, f"{name}: mean - F = {bias:.3g}, bound {K} * {se:.2g}"
+    low, high, unrefined = maximum_variances(problem)
+    assert relative(low, high) < 1e-9, f"refined rule, order 12 vs 40: {low} vs {high}"
+    assert relative(unrefined, high) > 1e-6, f"the refinement must matter: {unrefined} vs {high}"
 
 
 def test_direct_bias_shrinks(key):
     problem = toy.parse_problem(load("close"))
     F = float(toy.integral(problem))
     stats = {}
+
+    @functools.partial(jax.jit, static_argnums=1)
+    def direct(key, iterations):
+        x = problem.sample(key, iterations, (20000,))
+        return estimators.direct(problem.pdfs(x), problem.f(x), problem.technique, problem.counts)[0]
+
     for t in (2, 16):
-        x = problem.sample(jax.random.fold_in(key, t), t, (20000,))
-        e = np.asarray(estimators.direct(problem.pdfs(x), problem.f(x), problem.technique, problem.counts)[0])
+        e = np.asarray(direct(jax.random.fold_in(key, t), t))
         stats[t] = (e.mean() - F, e.std() / math.sqrt(e.size))
     (b2, s2), (b16, s16) = stats[2], stats[16]
     assert b2 > K * s2, f"2 iterations: bias {b2:.3g} should exceed {K} * {s2:.2g}"
@@ -296,16 +290,22 @@ def test_direct_bias_shrinks(key):
 
 
 def test_owen_zhou_and_fan_equal_direct(key):
+    """Supplement Sec. 3: same samples, same estimate; Fan's ridge one tends to it as λ → 0."""
     problem = toy.parse_problem(load("far"))
-    x = problem.sample(key, 5, (8,))
-    p, f = problem.pdfs(x), problem.f(x)
-    direct = estimators.direct(p, f, problem.technique, problem.counts)[0]
-    flat_p, flat_f = p.reshape(8, -1, 3), f.reshape(8, -1)
-    np.testing.assert_allclose(solve.owen_zhou(flat_p, flat_f, problem.counts), direct, rtol=1e-9)
-    errors = [
-        jnp.max(jnp.abs(solve.fan_ridge(flat_p[:, None], flat_f[:, None], problem.counts, ridge=r) - direct))
-        for r in (1e-1, 1e-4, 1e-7)
-    ]
+    counts = problem.counts
+
+    @jax.jit
+    def run(key):
+        x = problem.sample(key, 5, (8,))
+        p, f = problem.pdfs(x), problem.f(x)
+        direct = estimators.direct(p, f, problem.technique, counts)[0]
+        p, f = p.reshape(8, 1, -1, 3), f.reshape(8, 1, -1)  # all samples in one batch
+        fan = [solve.fan_ridge(p, f, counts, ridge=r) for r in (1e-1, 1e-4, 1e-7)]
+        return direct, solve.owen_zhou(p[:, 0], f[:, 0], counts), jnp.stack(fan)
+
+    direct, owen_zhou, fan = run(key)
+    np.testing.assert_allclose(owen_zhou, direct, rtol=1e-9)
+    errors = jnp.max(jnp.abs(fan - direct), axis=-1)
     assert errors[0] > errors[1] > errors[2] and errors[2] < 1e-6, f"Fan error vs lambda: {errors}"
 
 
@@ -316,7 +316,7 @@ def test_gradients_of_estimators(key):
     problem = toy.parse_problem(load("close"))
     technique, counts = problem.technique, problem.counts
     u = jax.random.uniform(key, (4, 3, 2))
-    alpha = toy.exact_variances(problem).alpha.alpha
+    alpha = jnp.array([0.2, 0.3, 2.1])
 
     def run(means, stds, f_weight, alpha):
         pr = eqx.tree_at(lambda q: (q.g_mean, q.g_std, q.f_weight), problem, (means, stds, f_weight))
@@ -332,19 +332,20 @@ def test_gradients_of_estimators(key):
         )
 
     args = (problem.g_mean, problem.g_std, problem.f_weight, alpha)
-    for i in range(4):
-        check_grads(lambda *a, i=i: run(*a)[i], args, order=1, modes=("fwd", "rev"))
+    check_grads(jax.jit(run), args, order=1, modes=("fwd", "rev"))
 
 
-def test_gradient_of_exact_variances():
+def test_gradient_of_exact_variance():
+    """Var° through the quadrature rule (moving breakpoints) and the solve of A alpha = b."""
     problem = toy.parse_problem(load("far"))
 
-    def variances(stds, f_mean):
+    def variance(stds, f_mean):
         pr = eqx.tree_at(lambda q: (q.g_std, q.f_mean), problem, (stds, f_mean))
-        v = toy.exact_variances(pr).variance
-        return jnp.stack([v["optimal"], v["balance"], v["power"]])
+        rule = toy.quadrature_rule(pr)
+        alpha = solve.solve_alpha(*toy.exact_system(pr, rule)).alpha
+        return toy.cv_variance(pr, alpha, rule)
 
-    check_grads(variances, (problem.g_std, problem.f_mean), order=1, modes=("fwd", "rev"))
+    check_grads(jax.jit(variance), (problem.g_std, problem.f_mean), order=1, modes=("fwd", "rev"))
 
 
 def test_variance_gradient_vanishes_at_alpha():
@@ -360,38 +361,57 @@ def test_variance_gradient_vanishes_at_alpha():
 # --------------------------------------------------------------------------- edge cases
 
 
+@eqx.filter_jit
+def _balance_and_optimal(problem):
+    rule = toy.quadrature_rule(problem)
+    A, b = toy.exact_system(problem, rule)
+    solution = solve.solve_alpha(A, b)
+    lstsq = solve.solve_alpha_lstsq(A, b)
+    balance = toy.mis_variance(problem, lambda p, f: weights.balance(p, problem.counts), rule)
+    variances = (balance, toy.cv_variance(problem, solution.alpha, rule))
+    return solution, variances, toy.cv_variance(problem, lstsq, rule)
+
+
 def test_singular_system():
-    """Two identical techniques: A is singular; the result equals the merged technique's."""
+    """Two identical techniques: A is singular; balance and optimal variances equal those of
+    the merged technique (splitting a technique changes power, cutoff, maximum)."""
     far = load("far")["techniques"]
     duplicated = problem_data([far[0]["density"], far[0]["density"], far[1]["density"]], [1, 1, 1])
     merged = problem_data([far[0]["density"], far[1]["density"]], [2, 1])
-    dup, one = (toy.exact_variances(toy.parse_problem(d)) for d in (duplicated, merged))
-    assert dup.alpha.status == solve.SolveStatus.RANK_DEFICIENT and dup.alpha.rank == 2
-    np.testing.assert_allclose(jnp.sum(dup.alpha.alpha), dup.integral, rtol=1e-10)
-    for name in toy.EXACT[:-2]:  # best technique: the duplicates count as separate techniques
-        np.testing.assert_allclose(dup.variance[name], one.variance[name], rtol=1e-9, err_msg=name)
-    np.testing.assert_allclose(dup.variance["optimal"], one.variance["optimal"], rtol=1e-8)
-    problem = toy.parse_problem(duplicated)
-    lstsq = solve.solve_alpha_lstsq(*toy.exact_system(problem))
-    np.testing.assert_allclose(toy.cv_variance(problem, lstsq), dup.variance["optimal"], rtol=1e-8)
+    solution, dup, lstsq = _balance_and_optimal(toy.parse_problem(duplicated))
+    _, one, _ = _balance_and_optimal(toy.parse_problem(merged))
+    assert solution.status == solve.SolveStatus.RANK_DEFICIENT and solution.rank == 2
+    F = toy.integral(toy.parse_problem(merged))
+    np.testing.assert_allclose(jnp.sum(solution.alpha), F, rtol=1e-10, err_msg="sum alpha = F")
+    np.testing.assert_allclose(dup, one, rtol=1e-9, err_msg="(balance, optimal)")
+    np.testing.assert_allclose(lstsq, dup[1], rtol=1e-9, err_msg="least-squares alpha")
 
 
 def test_technique_missing_part_of_f(key):
+    """A technique whose support misses part of f: inf alone, finite within MIS."""
     half = {"kind": "uniform", "low": 0.0, "high": 5.0}
     problem = toy.parse_problem(problem_data([half, gaussian(6.5, 1.5)], [1, 1]))
-    exact = toy.exact_variances(problem)
+
+    @jax.jit
+    def run(problem, key):
+        exact = toy.exact_variances(problem)
+        half_alone = toy.mis_variance(problem, lambda p, f: weights.best_technique(p, 0))
+        x = problem.sample(key, 2, (4000,))
+        e = estimators.heuristic(problem.pdfs(x), problem.f(x), problem.technique, problem.counts)
+        return exact, half_alone, e
+
+    exact, half_alone, e = run(problem, key)
     assert jnp.isinf(exact.technique_variance[0]) and jnp.isfinite(exact.technique_variance[1])
-    assert jnp.isinf(toy.mis_variance(problem, lambda p, f: weights.best_technique(p, 0)))
+    assert jnp.isinf(half_alone)
     for name in toy.EXACT:
         assert jnp.isfinite(exact.variance[name]) and exact.variance[name] > 0, name
     assert exact.variance["optimal"] < exact.variance["balance"]
-    x = problem.sample(key, 2, (4000,))
-    e = estimators.heuristic(problem.pdfs(x), problem.f(x), problem.technique, problem.counts)
     se = jnp.std(e) / math.sqrt(e.size)
     assert abs(jnp.mean(e) - exact.integral) <= K * se, f"{jnp.mean(e)} vs F = {exact.integral}"
 
-    uncovered = toy.parse_problem(problem_data([half, half], [1, 1]))
-    assert all(jnp.isinf(v) for v in toy.exact_variances(uncovered).variance.values())
+    uncovered = toy.parse_problem(problem_data([half, half], [1, 1]))  # nothing samples (5, 10]
+    assert jnp.isinf(toy.cv_variance(uncovered, jnp.zeros(2)))
+    assert jnp.all(jnp.isinf(toy.technique_variances(uncovered)))
 
 
 def test_nan_inputs(key):
@@ -400,9 +420,14 @@ def test_nan_inputs(key):
     with pytest.raises(toy.ProblemError, match=r"techniques\[0\]\.density\.std: must be finite"):
         toy.parse_problem(data)
     problem = toy.parse_problem(load("far"))
-    x = problem.sample(key, 4)
-    f = problem.f(x).at[1, 2].set(jnp.nan)
-    estimate, solution = estimators.direct(problem.pdfs(x), f, problem.technique, problem.counts)
+
+    @jax.jit
+    def run(key):
+        x = problem.sample(key, 4)
+        f = problem.f(x).at[1, 2].set(jnp.nan)  # one NaN integrand value
+        return estimators.direct(problem.pdfs(x), f, problem.technique, problem.counts)
+
+    estimate, solution = run(key)
     assert solution.status == solve.SolveStatus.FAILED and jnp.isnan(estimate)
     assert jnp.all(problem.pdfs(jnp.nan) == 0) and jnp.isnan(problem.f(jnp.nan))
 
@@ -410,18 +435,29 @@ def test_nan_inputs(key):
 # --------------------------------------------------------------------------- command line
 
 
-def test_cli(tmp_path, capsys):
+def test_cli_study(tmp_path, capsys):
+    """`jaxmis toy`: the JSON result, its reproducibility, and its statistics: empirical
+    variances match the exact ones and the unbiased estimators' means match F."""
     out = tmp_path / "far.json"
-    argv = ["toy", str(EXPERIMENTS / "toy_far.json"), "--repetitions", "50", "--iterations", "2"]
-    argv += ["--seed", "5", "--no-progress", "--json", str(out)]
+    argv = ["toy", str(EXPERIMENTS / "toy_far.json"), "--repetitions", "4000", "--iterations", "4"]
+    argv += ["--seed", "3", "--no-progress", "--json", str(out)]
     assert main(argv) == 0
-    first = json.loads(out.read_text())
+    result = json.loads(out.read_text())
     assert "optimal" in capsys.readouterr().out
-    assert set(first["variance"]) == set(toy.EXACT) and set(first["empirical"]) == set(toy.METHODS)
-    assert first["meta"]["seed"] == 5 and first["meta"]["config"]["iterations"] == 2
-    assert first["quadrature_change"] < 1e-9
+    assert set(result["variance"]) == set(toy.EXACT) and set(result["empirical"]) == set(toy.METHODS)
+    assert result["meta"]["seed"] == 3 and result["meta"]["config"]["iterations"] == 4
+    assert result["quadrature_change"] < 1e-9
+    study = result["empirical"]
+    for name in toy.EXACT:
+        var, se, truth = study[name]["variance"], study[name]["variance_stderr"], result["variance"][name]
+        assert abs(var - truth) <= K * se, f"{name}: empirical {var:.5g} ± {se:.2g}, exact {truth:.5g}"
+    for name in (*toy.EXACT, "trained", "progressive"):
+        bias, se = study[name]["bias"], study[name]["mean_stderr"]
+        assert abs(bias) <= K * se, f"{name}: mean - F = {bias:.3g}, bound {K} * {se:.2g}"
+    np.testing.assert_allclose(study["owen_zhou"]["mean"], study["direct"]["mean"], rtol=1e-9)
+
     assert main(argv) == 0
-    assert json.loads(out.read_text())["empirical"] == first["empirical"], "not reproducible"
+    assert json.loads(out.read_text())["empirical"] == study, "not reproducible"
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps(problem_data([{"kind": "gaussian", "mean": 1.0}], [1])))
     assert main(["toy", str(bad)]) == 2

@@ -49,9 +49,10 @@ class TechniqueSet:
 
     names: tuple[str, ...]
     lights: tuple[int | None, ...]
+    light_kinds: tuple[int, ...]  # kind code of every light of the scene
 
     @staticmethod
-    def build(names, light_selection: str, num_lights: int) -> "TechniqueSet":
+    def build(names, light_selection: str, light_kinds) -> "TechniqueSet":
         names = tuple(names)
         unknown = [t for t in names if t not in TECHNIQUES]
         if unknown or not names:
@@ -62,7 +63,7 @@ class TechniqueSet:
         if light_selection not in LIGHT_SELECTIONS:
             raise ValueError(f"light selection {light_selection!r}: expected one of "
                              f"{', '.join(LIGHT_SELECTIONS)}")
-        slots, bound = [], []
+        slots, bound, num_lights = [], [], len(light_kinds)
         for t in names:
             if t != BSDF and light_selection == "all":
                 slots += [t] * num_lights
@@ -70,7 +71,7 @@ class TechniqueSet:
             else:
                 slots.append(t)
                 bound.append(None)
-        return TechniqueSet(tuple(slots), tuple(bound))
+        return TechniqueSet(tuple(slots), tuple(bound), tuple(int(k) for k in light_kinds))
 
     @property
     def labels(self) -> tuple[str, ...]:
@@ -127,6 +128,26 @@ def _gather_lights(scene: SceneArrays, idx) -> L.LightParams:
         e2=jax.tree.map(take, p.e2), radius=take(p.radius), radiance=jax.tree.map(take, p.radiance))
 
 
+# Up to this many lights, light functions run once per light with that light's parameters as
+# scalars (and only its kind's code) and are selected per sample: several times faster than
+# gathering per-sample parameters, which makes the kernels memory-bound.
+PER_LIGHT_MAX = 8
+
+
+def _for_light(scene: SceneArrays, techniques: "TechniqueSet", idx, fn):
+    """`fn(light_params)` for the light `idx[k]` of each sample (`idx < 0`: any light; the
+    caller masks those samples)."""
+    kinds = techniques.light_kinds
+    if len(kinds) > PER_LIGHT_MAX:
+        return fn(_gather_lights(scene, jnp.maximum(idx, 0)))
+    out = None
+    for light, kind in enumerate(kinds):
+        result = fn(dataclasses.replace(_gather_lights(scene, light), kinds=(kind,)))
+        out = result if out is None else jax.tree.map(
+            lambda a, b, light=light: jnp.where(idx == light, a, b), result, out)
+    return out
+
+
 def _gather_materials(scene: SceneArrays, ids) -> B.MaterialParams:
     return B.MaterialTable(scene.materials).gather(ids)
 
@@ -146,8 +167,8 @@ def _prim_lookup(table, prim):
     return jnp.where(prim >= 0, table[jnp.maximum(prim, 0)], -1)
 
 
-def _emission(scene: SceneArrays, light, w: Vec3, y: Vec3, valid) -> RGB:
-    le = L.emitted(_gather_lights(scene, jnp.maximum(light, 0)), w, y)
+def _emission(scene: SceneArrays, techniques, light, w: Vec3, y: Vec3, valid) -> RGB:
+    le = _for_light(scene, techniques, light, lambda params: L.emitted(params, w, y))
     return V.select(valid & (light >= 0), le, RGB(*(jnp.zeros_like(c) for c in le)))
 
 
@@ -156,7 +177,7 @@ def shade(scene: SceneArrays, techniques: TechniqueSet, eps: float, origins: Vec
     """Camera hits and one sampled direction per technique slot; `u` is `[K, 3 S]`."""
     valid, x, n = _surface(scene, prim, origins, dirs)
     w_cam = V.neg(dirs)
-    emission = _emission(scene, _prim_lookup(scene.prim_light, prim), dirs, x, valid)
+    emission = _emission(scene, techniques, _prim_lookup(scene.prim_light, prim), dirs, x, valid)
     frame = frame_from_normal(n)
     wi = to_local(frame, w_cam)
     material_id = _prim_lookup(scene.prim_material, prim).clip(0)
@@ -175,9 +196,11 @@ def shade(scene: SceneArrays, techniques: TechniqueSet, eps: float, origins: Vec
             continue
         if bound is None:
             idx, _, _ = L.select_light(scene.selection, u0)
+            ls = _for_light(scene, techniques, idx,
+                            lambda params, name=name: L.sample(name, params, x, n, u1, u2))
         else:
             idx = jnp.full(prim.shape, bound, jnp.int32)
-        ls = L.sample(name, _gather_lights(scene, idx), x, n, u1, u2)
+            ls = L.sample(name, _gather_lights(scene, bound), x, n, u1, u2)
         directions.append(ls.w)
         light.append(idx)
         points.append(ls.y)
@@ -191,17 +214,25 @@ def shade(scene: SceneArrays, techniques: TechniqueSet, eps: float, origins: Vec
 def rays_of(sh: Shading, techniques: TechniqueSet, eps: float) -> tuple[Array, Array, Array]:
     """Origins, directions and far limits of each slot's ray, `[S, K, 3]`, `[S, K]`.
 
-    Slots without a sample get a placeholder ray (unit direction, `tmax = 0`) whose result
-    is ignored.
+    Rays start at the shading point offset off its surface. A shadow ray aims from there at
+    the light point itself (not along the sample direction from the unshifted point, which
+    can enter the light before its end) and stops `2 eps` short of it. Slots without a
+    sample get a placeholder ray (unit direction, `tmax = 0`) whose result is ignored.
     """
     origins, dirs, tmax = [], [], []
+    one, zero = jnp.ones_like(sh.x.x), jnp.zeros_like(sh.x.x)
     for s, name in enumerate(techniques.names):
         ok = sh.ok[s]
-        one, zero = jnp.ones_like(sh.x.x), jnp.zeros_like(sh.x.x)
         w = V.select(ok, sh.directions[s], Vec3(zero, zero, one))
-        origins.append(_stack(_offset(sh.x, sh.n, w, eps)))
+        origin = _offset(sh.x, sh.n, w, eps)
+        if name == BSDF:
+            far = jnp.inf
+        else:
+            to_light, dist = V.safe_normalize(V.sub(sh.light_point[s], origin))
+            w = V.select(ok & (dist > 0), to_light, w)
+            far = jnp.maximum(dist - 2 * eps, 0.0)
+        origins.append(_stack(origin))
         dirs.append(_stack(w))
-        far = jnp.inf if name == BSDF else jnp.maximum(sh.light_dist[s] - 2 * eps, 0.0)
         tmax.append(jnp.where(ok, far, 0.0))
     return jnp.stack(origins), jnp.stack(dirs), jnp.stack(tmax)
 
@@ -212,8 +243,6 @@ class Evaluation(NamedTuple):
     bad: Array  # [K] samples with non-finite values (dropped from the estimate)
 
 
-def _light_pdf(scene, name, light, x, n, w, y):
-    return L.pdf(name, _gather_lights(scene, jnp.maximum(light, 0)), x, n, w, y)
 
 
 def evaluate(scene: SceneArrays, techniques: TechniqueSet, sh: Shading, hit_prim, visible,
@@ -236,7 +265,7 @@ def evaluate(scene: SceneArrays, techniques: TechniqueSet, sh: Shading, hit_prim
         else:
             light, y = sh.light[s], sh.light_point[s]
             seen = sh.ok[s] & visible[s]
-        radiance = _emission(scene, light, w, y, seen)
+        radiance = _emission(scene, techniques, light, w, y, seen)
         value, p_bsdf = B.eval_pdf(material, sh.wi, to_local(frame, w))
         fs.append(jnp.stack(V.rgb_mul(radiance, value), axis=-1))
         row = []
@@ -244,10 +273,12 @@ def evaluate(scene: SceneArrays, techniques: TechniqueSet, sh: Shading, hit_prim
             if name_j == BSDF:
                 row.append(p_bsdf)
                 continue
-            density = _light_pdf(scene, name_j, light, sh.x, sh.n, w, y)
             if bound_j is None:
+                density = _for_light(scene, techniques, light, lambda params, name_j=name_j:
+                                     L.pdf(name_j, params, sh.x, sh.n, w, y))
                 weight = scene.selection[jnp.maximum(light, 0)]
             else:
+                density = L.pdf(name_j, _gather_lights(scene, bound_j), sh.x, sh.n, w, y)
                 weight = (light == bound_j).astype(density.dtype)
             row.append(jnp.where(light >= 0, weight * density, 0.0))
         pdf_rows.append(jnp.stack(row, axis=-1) * sh.ok[s][:, None])

@@ -118,7 +118,8 @@ def prepare(scene: Scene, config: RenderConfig, dtype=jnp.float32) -> PreparedSc
             prim_light[num_tri + k] = len(light_list)
             light_list += _lights_of(shape)
     table = L.LightTable.from_list(light_list, dtype=dtype)
-    techniques = TechniqueSet.build(config.techniques, config.light_selection, len(light_list))
+    techniques = TechniqueSet.build(config.techniques, config.light_selection,
+                                    [light.kind for light in light_list])
     if "parallel" in techniques.names and spheres and any(s.emitter for s in spheres):
         raise ValueError("technique 'parallel' does not apply to sphere lights (it projects "
                          "polygonal lights only); use 'spherical' or 'area' for this scene")

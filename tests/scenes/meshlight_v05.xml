@@ -43,7 +43,7 @@
         </bsdf>
     </shape>
 
-    <!-- the mesh light: apex down, its tip 1.5 above the floor -->
+    <!-- the mesh light: apex down, its tip 1.95 above the floor, just above the view -->
     <shape type="obj" id="lamp">
         <string name="filename" value="pyramid.obj"/>
         <boolean name="faceNormals" value="true"/>
@@ -51,7 +51,7 @@
             <scale x="0.3" y="0.25" z="0.3"/>
             <rotate z="1" angle="180"/>
             <rotate y="1" angle="30"/>
-            <translate x="-0.6" y="1.9" z="0.3"/>
+            <translate x="-0.6" y="2.2" z="0.3"/>
         </transform>
         <emitter type="area">
             <rgb name="radiance" value="6 5 3.5"/>
