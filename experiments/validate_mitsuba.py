@@ -350,7 +350,8 @@ def main(argv=None) -> int:
                                   {"exported_scene": str(xml)}))
     print("\nscene                     mean diff        blocks  relMSE jx / mi     Ms/s jx / mi")
     for s in summaries:
-        print(f"{s['scene']:<24} {100 * s['mean']['rel_diff']:+7.2f}% ±{100 * s['mean']['rel_diff_se']:.2f}"
+        m = s["mean"]
+        print(f"{s['scene']:<24} {100 * m['rel_diff']:+7.2f}% ±{100 * m['rel_diff_se']:.2f}"
               f"  {s['blocks']['failing']:>3}/{s['blocks']['count']:<4}"
               f"  {s['relmse']['jaxmis']:.3g} / {s['relmse']['mitsuba']:.3g}"
               f"   {s['Msamples_per_s']['jaxmis']:.3g} / {s['Msamples_per_s']['mitsuba']:.3g}")

@@ -240,9 +240,10 @@ def _clean(nodes: Nodes) -> tuple[Nodes, Array]:
 
 
 def _solver_status(result) -> Array:
+    max_steps = ((result == optx.RESULTS.max_steps_reached)
+                 | (result == optx.RESULTS.nonlinear_max_steps_reached))
     return jnp.where(result == optx.RESULTS.successful, FitStatus.OK,
-                     jnp.where(result == optx.RESULTS.max_steps_reached, FitStatus.MAX_STEPS,
-                               FitStatus.FAILED))
+                     jnp.where(max_steps, FitStatus.MAX_STEPS, FitStatus.FAILED))
 
 
 def _finish(y, y0, status, objective, objective0, dropped, steps, zero_rtol=None):

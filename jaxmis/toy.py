@@ -205,8 +205,10 @@ def _density(obj, where, domain) -> list[tuple[str, float, float, float]]:
         _fields(obj, where, ("kind", "mean", "std"))
         mean = _number(obj["mean"], f"{where}.mean")
         std = _number(obj["std"], f"{where}.std", positive=True)
-        lo, hi, _ = _standard_bounds(a, b, np.float64(mean), np.float64(std))
-        mass = float(ndtr(hi) - ndtr(lo))
+        lo, hi = (a - mean) / std, (b - mean) / std
+        if lo + hi > 0:  # reflect into the lower tail, as `_standard_bounds`
+            lo, hi = -hi, -lo
+        mass = 0.5 * (math.erfc(-hi / math.sqrt(2.0)) - math.erfc(-lo / math.sqrt(2.0)))
         if mass < MIN_MASS:
             raise ProblemError(f"{where}: only {mass:.3g} of its mass lies in the domain")
         return [("gaussian", mean, std, 1.0)]

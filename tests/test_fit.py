@@ -67,15 +67,21 @@ def _nodes(problem):
     return fit.quadrature_nodes(problem, _rule(problem))
 
 
+@eqx.filter_jit
+def _oracles(problem):
+    rule = _rule(problem)
+    alpha = solve.solve_alpha(*toy.exact_system(problem, rule))
+    return (rule, fit.quadrature_nodes(problem, rule), alpha,
+            toy.cv_variance(problem, alpha.alpha, rule))
+
+
 class Exact:
     """Oracles from `jaxmis.toy` on the same rule: alpha and the optimal variance."""
 
     def __init__(self, data):
         self.problem = toy.parse_problem(data)
-        self.rule = _rule(self.problem)
-        self.nodes = fit.quadrature_nodes(self.problem, self.rule)
-        self.alpha = solve.solve_alpha(*toy.exact_system(self.problem, self.rule))
-        self.optimal = float(toy.cv_variance(self.problem, self.alpha.alpha, self.rule))
+        self.rule, self.nodes, self.alpha, optimal = _oracles(self.problem)
+        self.optimal = float(optimal)
 
     def variance(self, weight_fn):
         return float(toy.mis_variance(self.problem, lambda p, f: weight_fn(p), self.rule))
@@ -314,11 +320,17 @@ def test_bad_pixels_in_a_batch(key):
     p = p.at[0].set(0.0)
     f = f.at[0].set(0.0).at[2, 1, 0, 1].set(jnp.nan)
     nodes = fit.sample_nodes(p, f, problem.counts)
-    for result in (fit.fit_alpha(nodes), fit.fit_power(nodes), fit.fit_cutoff(nodes),
-                   fit.fit_learned(nodes)):
+    # (cutoff and the learned family on bad input: see test_zero_variance_problem)
+    for result in (fit.fit_alpha(nodes), fit.fit_power(nodes)):
         assert _all_finite(result), result
         status = np.asarray(result.status)
         expected = [fit.FitStatus.ZERO_VARIANCE, fit.FitStatus.OK,
                     fit.FitStatus.NONFINITE_INPUT, fit.FitStatus.OK]
         assert list(status) == expected, fit.describe(status)
     assert list(fit.describe(np.asarray([0, 4]))) == ["OK", "NONFINITE_INPUT"]
+
+
+def test_max_steps_is_reported(exact):
+    result = fit.fit_alpha(exact["toy_far"].nodes, max_steps=2)
+    assert int(result.status) == fit.FitStatus.MAX_STEPS, result.message
+    assert _all_finite(result) and int(result.steps) == 2

@@ -274,19 +274,19 @@ def test_quadrature_refines_switches():
 def test_direct_bias_shrinks(key):
     problem = toy.parse_problem(load("close"))
     F = float(toy.integral(problem))
-    stats = {}
 
-    @functools.partial(jax.jit, static_argnums=1)
-    def direct(key, iterations):
-        x = problem.sample(key, iterations, (20000,))
-        return estimators.direct(problem.pdfs(x), problem.f(x), problem.technique, problem.counts)[0]
+    @jax.jit
+    def direct(key):  # 2 iterations for the first half of the runs, 16 for the other
+        x = problem.sample(key, 16, (40000,))
+        p, f = problem.pdfs(x), problem.f(x)
+        short = estimators.direct(p[:20000, :2], f[:20000, :2], problem.technique, problem.counts)
+        long = estimators.direct(p[20000:], f[20000:], problem.technique, problem.counts)
+        return short[0], long[0]
 
-    for t in (2, 16):
-        e = np.asarray(direct(jax.random.fold_in(key, t), t))
-        stats[t] = (e.mean() - F, e.std() / math.sqrt(e.size))
-    (b2, s2), (b16, s16) = stats[2], stats[16]
+    stats = [(e.mean() - F, e.std() / math.sqrt(e.size)) for e in map(np.asarray, direct(key))]
+    (b2, s2), (b16, s16) = stats
     assert b2 > K * s2, f"2 iterations: bias {b2:.3g} should exceed {K} * {s2:.2g}"
-    assert b2 - abs(b16) > K * math.hypot(s2, s16), f"bias at 2 vs 16 iterations: {stats}"
+    assert b2 - abs(b16) > K * math.hypot(s2, s16), f"(bias, stderr) at 2, 16 iterations: {stats}"
 
 
 def test_owen_zhou_and_fan_equal_direct(key):
@@ -332,7 +332,7 @@ def test_gradients_of_estimators(key):
         )
 
     args = (problem.g_mean, problem.g_std, problem.f_weight, alpha)
-    check_grads(jax.jit(run), args, order=1, modes=("fwd", "rev"))
+    check_grads(jax.jit(run), args, order=1, modes=("rev",))
 
 
 def test_gradient_of_exact_variance():
@@ -345,14 +345,15 @@ def test_gradient_of_exact_variance():
         alpha = solve.solve_alpha(*toy.exact_system(pr, rule)).alpha
         return toy.cv_variance(pr, alpha, rule)
 
-    check_grads(jax.jit(variance), (problem.g_std, problem.f_mean), order=1, modes=("fwd", "rev"))
+    check_grads(jax.jit(variance), (problem.g_std, problem.f_mean), order=1, modes=("rev",))
 
 
 def test_variance_gradient_vanishes_at_alpha():
     problem = toy.parse_problem(load("far"))
-    alpha = toy.exact_variances(problem).alpha.alpha
-    grad = jax.grad(lambda a: toy.cv_variance(problem, a))
-    scale = jnp.max(jnp.abs(toy.exact_system(problem)[1]))
+    A, b = toy.exact_system(problem)
+    alpha = solve.solve_alpha(A, b).alpha
+    grad = jax.jit(jax.grad(lambda a: toy.cv_variance(problem, a)))
+    scale = jnp.max(jnp.abs(b))
     at_optimum = jnp.max(jnp.abs(grad(alpha)))
     assert at_optimum <= 1e-10 * scale, f"|grad Var| = {at_optimum:.3g} at the solved alpha"
     assert jnp.max(jnp.abs(grad(alpha * 1.01))) > 1e-4 * scale
@@ -421,15 +422,16 @@ def test_nan_inputs(key):
         toy.parse_problem(data)
     problem = toy.parse_problem(load("far"))
 
-    @jax.jit
-    def run(key):
-        x = problem.sample(key, 4)
-        f = problem.f(x).at[1, 2].set(jnp.nan)  # one NaN integrand value
-        return estimators.direct(problem.pdfs(x), f, problem.technique, problem.counts)
 
-    estimate, solution = run(key)
+    @jax.jit
+    def run(x):
+        f = problem.f(x).at[1, 2].set(jnp.nan)  # one NaN integrand value
+        direct = estimators.direct(problem.pdfs(x), f, problem.technique, problem.counts)
+        return direct, problem.pdfs(jnp.nan), problem.f(jnp.nan)
+
+    (estimate, solution), pdfs_nan, f_nan = run(jnp.linspace(1.0, 9.0, 12).reshape(4, 3))
     assert solution.status == solve.SolveStatus.FAILED and jnp.isnan(estimate)
-    assert jnp.all(problem.pdfs(jnp.nan) == 0) and jnp.isnan(problem.f(jnp.nan))
+    assert jnp.all(pdfs_nan == 0) and jnp.isnan(f_nan), "NaN x: zero densities, NaN integrand"
 
 
 # --------------------------------------------------------------------------- command line

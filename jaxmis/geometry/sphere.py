@@ -50,7 +50,8 @@ def _roots(f, d, r2):
     a = dot(d, d)
     b = dot(f, d)
     c = dot(f, f) - r2
-    g = [fi - (b / a) * di for fi, di in zip(f, d)]
+    ratio = b / (a + (a == 0))  # a = 0 (zero direction): b = 0 too, and no division by 0
+    g = [fi - ratio * di for fi, di in zip(f, d)]
     disc = a * (r2 - dot(g, g))  # = b^2 - a c, without cancellation
     return a, b, c, disc
 

@@ -83,7 +83,11 @@ def _lights_of(shape) -> list:
         return [L.sphere(shape.sphere[0], shape.sphere[1], radiance)]
     v = shape.mesh.vertices
     if shape.rectangle:
-        return [L.rectangle(v[0], v[1] - v[0], v[3] - v[0], radiance)]
+        e1, e2 = v[1] - v[0], v[3] - v[0]
+        a, b, c = v[shape.mesh.faces[0]]
+        if np.dot(np.cross(b - a, c - a), np.cross(e1, e2)) < 0:  # flipped winding
+            e1, e2 = e2, e1
+        return [L.rectangle(v[0], e1, e2, radiance)]
     return [L.triangle(*tri, radiance) for tri in v[shape.mesh.faces]]
 
 
