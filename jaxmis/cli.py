@@ -84,6 +84,13 @@ def format_toy(result: dict) -> str:
     return "\n".join(lines)
 
 
+@_command
+def _add_render(subparsers) -> None:
+    from .render.command import add_render_parser
+
+    add_render_parser(subparsers)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The parser with every subcommand in `COMMANDS`."""
     parser = argparse.ArgumentParser(prog="jaxmis", description=__doc__.splitlines()[0])

@@ -13,7 +13,9 @@ independent repetitions.
 """
 
 import functools
+import json
 import math
+import os
 from collections.abc import Callable, Mapping
 from typing import Any, NamedTuple
 
@@ -141,7 +143,9 @@ def _standard_bounds(a, b, mean, std):
 
 
 def _truncated_mass(problem: Problem) -> Float[Array, "techniques gaussians"]:
-    lo, hi, _ = _standard_bounds(problem.domain[0], problem.domain[1], problem.g_mean, problem.g_std)
+    lo, hi, _ = _standard_bounds(
+        problem.domain[0], problem.domain[1], problem.g_mean, problem.g_std
+    )
     return ndtr(hi) - ndtr(lo)
 
 
@@ -180,8 +184,8 @@ def _fields(obj, where, required, optional=()):
     return obj
 
 
-def _list(value, where, *, nonempty=True):
-    if not isinstance(value, list) or (nonempty and not value):
+def _list(value, where):
+    if not isinstance(value, list) or not value:
         raise ProblemError(f"{where}: expected a non-empty list, got {value!r}")
     return value
 
@@ -228,7 +232,8 @@ def _density(obj, where, domain) -> list[tuple[str, float, float, float]]:
         )
     weights = [_number(w, f"{where}.weights[{k}]") for k, w in enumerate(weights)]
     if any(w < 0 for w in weights) or abs(sum(weights) - 1.0) > 1e-9:
-        raise ProblemError(f"{where}.weights: must be >= 0 and sum to 1, got {weights}")
+        total = sum(weights)
+        raise ProblemError(f"{where}.weights: must be >= 0 and sum to 1, got {weights} ({total:g})")
     flat = []
     for k, (component, weight) in enumerate(zip(components, weights)):
         for kind, p1, p2, w in _density(component, f"{where}.components[{k}]", domain):
@@ -330,10 +335,8 @@ def parse_problem(data: Mapping[str, Any]) -> Problem:
     )
 
 
-def load_problem(path) -> Problem:
+def load_problem(path: str | os.PathLike) -> Problem:
     """`parse_problem` of a JSON file."""
-    import json
-
     with open(path) as file:
         return parse_problem(json.load(file))
 
@@ -466,7 +469,8 @@ def _cv_variance(v, alpha):
 def _mis_variance(v, w):
     wf = w * v.f[:, None]
     second, first = v.integrate(_ratio(wf**2, v.p)), v.integrate(wf)
-    unbiased = jnp.all(jnp.abs(jnp.sum(wf, axis=-1) - v.f) <= 1e-9 * jnp.abs(v.f))
+    scale = jnp.abs(v.f) + jnp.sum(jnp.abs(wf), axis=-1)  # rounding of sum_i w_i f
+    unbiased = jnp.all(jnp.abs(jnp.sum(wf, axis=-1) - v.f) <= 1e-9 * scale)
     return jnp.where(unbiased, jnp.sum((second - first**2) / v.counts), jnp.inf)
 
 
@@ -520,9 +524,7 @@ def mis_variance(
 
 
 @eqx.filter_jit
-def technique_variances(
-    problem: Problem, rule: Rule | None = None
-) -> Float[Array, " techniques"]:
+def technique_variances(problem: Problem, rule: Rule | None = None) -> Float[Array, " techniques"]:
     r"""Each technique alone with its $n_i$ samples: $\frac{1}{n_i}(\int f^2/p_i - F^2)$; inf
     where its support misses part of $f$."""
     return _technique_variances(_values(problem, rule))
@@ -613,7 +615,12 @@ def estimates(
     out["power_ab"] = _est.direct(p, f, technique, counts, heuristic="power", beta=beta)[0]
     out["independent"] = _est.independent(p, f, technique, counts)
     out["trained"] = _est.trained(
-        p[..., :pilot, :, :], f[..., :pilot, :], p[..., pilot:, :, :], f[..., pilot:, :], technique, counts
+        p[..., :pilot, :, :],
+        f[..., :pilot, :],
+        p[..., pilot:, :, :],
+        f[..., pilot:, :],
+        technique,
+        counts,
     )
     out["progressive"] = _est.progressive(p, f, technique, counts, update=update)
     out["fan"] = _solve.fan_ridge(p, f, counts, ridge=ridge)

@@ -1,7 +1,6 @@
-"""1D problems: parsing, sampling, quadrature, exact variances, estimators, gradients, edge cases."""
+"""1D problems: parsing, sampling, quadrature, exact variances, estimators, gradients, edges."""
 
 import copy
-import functools
 import json
 import math
 from pathlib import Path
@@ -66,18 +65,39 @@ def _set(path, value):
     "edit, message",
     [
         (_set(("techniques", 2, "density", "std"), KeyError), "techniques[2].density.std: missing"),
-        (_set(("techniques", 0, "density", "kind"), "gauss"), "techniques[0].density.kind: unknown kind"),
-        (_set(("techniques", 1, "density", "std"), 0.0), "techniques[1].density.std: must be positive"),
-        (_set(("techniques", 1, "density", "stdd"), 1.0), "techniques[1].density.stdd: unknown field"),
+        (
+            _set(("techniques", 0, "density", "kind"), "gauss"),
+            "techniques[0].density.kind: unknown kind",
+        ),
+        (
+            _set(("techniques", 1, "density", "std"), 0.0),
+            "techniques[1].density.std: must be positive",
+        ),
+        (
+            _set(("techniques", 1, "density", "stdd"), 1.0),
+            "techniques[1].density.stdd: unknown field",
+        ),
         (_set(("domain",), [3.0, 3.0]), "domain: need a < b"),
         (_set(("domain",), [0.0]), "domain: expected [a, b]"),
-        (_set(("integrand", "terms", 0, "mean"), math.nan), "integrand.terms[0].mean: must be finite"),
-        (_set(("integrand", "terms", 1, "weight"), "1"), "integrand.terms[1].weight: expected a number"),
-        (_set(("integrand", "terms", 2, "kind"), "linear"), "integrand.terms[2].kind: unknown kind"),
+        (
+            _set(("integrand", "terms", 0, "mean"), math.nan),
+            "integrand.terms[0].mean: must be finite",
+        ),
+        (
+            _set(("integrand", "terms", 1, "weight"), "1"),
+            "integrand.terms[1].weight: expected a number",
+        ),
+        (
+            _set(("integrand", "terms", 2, "kind"), "linear"),
+            "integrand.terms[2].kind: unknown kind",
+        ),
         (_set(("counts",), [1, 1]), "counts: expected 3 entries"),
         (_set(("counts", 1), 0), "counts[1]: expected a positive integer"),
         (_set(("techniques", 1, "name"), "p1"), "techniques[1].name: expected a unique string"),
-        (_set(("techniques", 2, "density"), {"kind": "uniform", "low": -1.0}), "techniques[2].density:"),
+        (
+            _set(("techniques", 2, "density"), {"kind": "uniform", "low": -1.0}),
+            "techniques[2].density:",
+        ),
         (_set(("techniques", 2, "density", "mean"), 60.0), "techniques[2].density: only"),
         (_set(("integrand",), {}), "integrand.terms: missing"),
     ],
@@ -124,7 +144,11 @@ def test_densities_and_sampler(key):
     @jax.jit
     def run(key):
         rule = toy.quadrature_rule(problem)
-        return rule.weights @ problem.pdfs(rule.nodes), problem.pdfs(grid), problem.sample(key, 20000)
+        return (
+            rule.weights @ problem.pdfs(rule.nodes),
+            problem.pdfs(grid),
+            problem.sample(key, 20000),
+        )
 
     mass, on_grid, x = map(np.asarray, run(key))
     np.testing.assert_allclose(mass, 1.0, rtol=1e-12, err_msg="densities must integrate to 1")
@@ -161,7 +185,9 @@ def test_quadrature_against_scipy(name):
     points = np.clip(np.r_[problem.f_mean, problem.g_mean.ravel()], 0, 10)
     pieces = np.unique(np.r_[0.0, points, 10.0])
     ref = sum(
-        scipy.integrate.quad_vec(lambda x: np.asarray(integrands(x)), lo, hi, epsabs=0, epsrel=1e-12)[0]
+        scipy.integrate.quad_vec(
+            lambda x: np.asarray(integrands(x)), lo, hi, epsabs=0, epsrel=1e-12
+        )[0]
         for lo, hi in zip(pieces[:-1], pieces[1:])
     )
     ours = {
@@ -176,7 +202,7 @@ def test_quadrature_against_scipy(name):
 
 
 @eqx.filter_jit
-def _closed_forms(problem):
+def _closed_forms(problem, best):
     """(ours, reference) pairs; one compiled function per problem keeps the test fast."""
     exact = toy.exact_variances(problem)
     rule = toy.quadrature_rule(problem, cutoff=0.1)  # the rule exact_variances uses
@@ -185,8 +211,6 @@ def _closed_forms(problem):
     counts = jnp.asarray(problem.counts, float)
     ff = rule.weights @ (problem.f(rule.nodes) ** 2 / (problem.pdfs(rule.nodes) @ counts))
     optimal = toy.mis_variance(problem, lambda p, f: weights.optimal(p, f, alpha, counts), rule)
-    best = jnp.argmin(exact.technique_variance)
-    best_weights = lambda p, f: jnp.where(jnp.arange(3) == best, 1.0, 0.0) * jnp.ones_like(p)  # noqa: E731
     return exact.alpha.status, {
         "sum alpha = F": (jnp.sum(alpha), exact.integral),
         "sum_i n_i A_ik = 1": (counts @ A, jnp.ones(3)),
@@ -194,7 +218,7 @@ def _closed_forms(problem):
         "Var_bal = int f^2/d - sum n b^2": (exact.variance["balance"], ff - counts @ b**2),
         "general formula, optimal weights": (optimal, exact.variance["optimal"]),
         "general formula, best technique": (
-            toy.mis_variance(problem, best_weights, rule),
+            toy.mis_variance(problem, lambda p, f: weights.best_technique(p, best), rule),
             exact.variance["best_technique"],
         ),
     }
@@ -202,7 +226,10 @@ def _closed_forms(problem):
 
 @pytest.mark.parametrize("name", ["close", "far"])
 def test_closed_forms(name):
-    status, checks = _closed_forms(toy.parse_problem(load(name)))
+    problem = toy.parse_problem(load(name))
+    best = {"close": 2, "far": 1}[name]  # p3 is f's shape; p1 misses the bump at 6.5
+    assert jnp.argmin(toy.technique_variances(problem)) == best
+    status, checks = _closed_forms(problem, best)
     for what, (ours, ref) in checks.items():
         np.testing.assert_allclose(ours, ref, rtol=1e-10, err_msg=what)
     assert status == solve.SolveStatus.OK
@@ -211,7 +238,9 @@ def test_closed_forms(name):
 def _random_problem(rng):
     length = rng.uniform(4.0, 12.0)
     low = rng.uniform(0.0, length / 2)
-    terms = [gaussian(rng.uniform(0, length), rng.uniform(0.3, 2.0), rng.uniform(0.2, 2.0)) for _ in "ab"]
+    terms = [
+        gaussian(rng.uniform(0, length), rng.uniform(0.3, 2.0), rng.uniform(0.2, 2.0)) for _ in "ab"
+    ]
     terms.append({"kind": "constant", "value": rng.uniform(0.0, 0.1)})
     w = rng.uniform(0.1, 0.9)
     techniques = [
@@ -238,14 +267,19 @@ def test_optimal_is_best_on_random_problems():
     assert jnp.all(optimal > 0)
     for name in toy.HEURISTICS:
         worse = optimal > exact.variance[name] * (1 + 1e-10)
-        assert not jnp.any(worse), f"optimal {optimal[worse]} > {name} {exact.variance[name][worse]}"
+        assert not jnp.any(worse), (
+            f"optimal {optimal[worse]} > {name} {exact.variance[name][worse]}"
+        )
     np.testing.assert_allclose(jnp.sum(exact.alpha.alpha, -1), exact.integral, rtol=1e-10)
 
 
 def test_optimal_is_zero_in_span():
     """f = 0.7 p_0 + 1.1 p_1 + 0.4 p_2 (p_2 uniform): alpha recovers the coefficients."""
     means, stds, coefficients = [3.0, 7.0], [1.0, 0.5], [0.7, 1.1, 0.4]
-    mass = [scipy.stats.norm(m, s).cdf(10.0) - scipy.stats.norm(m, s).cdf(0.0) for m, s in zip(means, stds)]
+    mass = [
+        scipy.stats.norm(m, s).cdf(10.0) - scipy.stats.norm(m, s).cdf(0.0)
+        for m, s in zip(means, stds)
+    ]
     terms = [gaussian(m, s, c / z) for m, s, c, z in zip(means, stds, coefficients, mass)]
     terms.append({"kind": "constant", "value": coefficients[2] / 10.0})
     techniques = [gaussian(3.0, 1.0), gaussian(7.0, 0.5), {"kind": "uniform"}]
@@ -319,7 +353,9 @@ def test_gradients_of_estimators(key):
     alpha = jnp.array([0.2, 0.3, 2.1])
 
     def run(means, stds, f_weight, alpha):
-        pr = eqx.tree_at(lambda q: (q.g_mean, q.g_std, q.f_weight), problem, (means, stds, f_weight))
+        pr = eqx.tree_at(
+            lambda q: (q.g_mean, q.g_std, q.f_weight), problem, (means, stds, f_weight)
+        )
         x = pr.transform(u, technique)
         p, f = pr.pdfs(x), pr.f(x)
         return jnp.stack(
@@ -422,7 +458,6 @@ def test_nan_inputs(key):
         toy.parse_problem(data)
     problem = toy.parse_problem(load("far"))
 
-
     @jax.jit
     def run(x):
         f = problem.f(x).at[1, 2].set(jnp.nan)  # one NaN integrand value
@@ -446,13 +481,21 @@ def test_cli_study(tmp_path, capsys):
     assert main(argv) == 0
     result = json.loads(out.read_text())
     assert "optimal" in capsys.readouterr().out
-    assert set(result["variance"]) == set(toy.EXACT) and set(result["empirical"]) == set(toy.METHODS)
+    assert set(result["variance"]) == set(toy.EXACT) and set(result["empirical"]) == set(
+        toy.METHODS
+    )
     assert result["meta"]["seed"] == 3 and result["meta"]["config"]["iterations"] == 4
     assert result["quadrature_change"] < 1e-9
     study = result["empirical"]
     for name in toy.EXACT:
-        var, se, truth = study[name]["variance"], study[name]["variance_stderr"], result["variance"][name]
-        assert abs(var - truth) <= K * se, f"{name}: empirical {var:.5g} ± {se:.2g}, exact {truth:.5g}"
+        var, se, truth = (
+            study[name]["variance"],
+            study[name]["variance_stderr"],
+            result["variance"][name],
+        )
+        assert abs(var - truth) <= K * se, (
+            f"{name}: empirical {var:.5g} ± {se:.2g}, exact {truth:.5g}"
+        )
     for name in (*toy.EXACT, "trained", "progressive"):
         bias, se = study[name]["bias"], study[name]["mean_stderr"]
         assert abs(bias) <= K * se, f"{name}: mean - F = {bias:.3g}, bound {K} * {se:.2g}"
@@ -464,3 +507,17 @@ def test_cli_study(tmp_path, capsys):
     bad.write_text(json.dumps(problem_data([{"kind": "gaussian", "mean": 1.0}], [1])))
     assert main(["toy", str(bad)]) == 2
     assert "techniques[0].density.std: missing" in capsys.readouterr().err
+
+
+def test_io_atomic(tmp_path):
+    from jaxmis import io
+
+    path = io.write_json(tmp_path / "a" / "r.json", {"x": np.arange(3.0), "y": jnp.float64(2.5)})
+    assert json.loads(path.read_text()) == {"x": [0.0, 1.0, 2.0], "y": 2.5}
+    with pytest.raises(RuntimeError), io.atomic_path(path) as tmp:
+        tmp.write_text("partial")
+        raise RuntimeError
+    assert json.loads(path.read_text())["y"] == 2.5, "a failed write must keep the old file"
+    assert [p.name for p in path.parent.iterdir()] == ["r.json"], "temporary file left behind"
+    meta = io.run_metadata(command=["x"], seed=1, config={"a": 1})
+    assert meta["versions"]["jax"] == jax.__version__ and meta["seed"] == 1

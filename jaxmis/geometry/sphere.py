@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
@@ -62,31 +63,29 @@ def spheres_closest_hit(
     dirs: Float[np.ndarray, "N 3"],
     tmax: Float[np.ndarray, " N"] | None = None,
 ) -> tuple[Float[np.ndarray, " N"], Int[np.ndarray, " N"]]:
-    """Closest sphere hit per ray with `0 < t < tmax` (numpy, float64).
+    """Closest sphere hit per ray with `0 < t < tmax`, computed by a jitted JAX kernel in
+    the rays' own float dtype (several times faster than numpy for a handful of spheres).
 
     **Returns:** `(t, index)`: `t` float64 (`inf` on a miss), `index` int32 into `spheres`
     (`-1` on a miss).
     """
-    o = np.asarray(origins, dtype=np.float64).T
-    d = np.asarray(dirs, dtype=np.float64).T
-    n = o.shape[1]
-    best = np.full(n, np.inf) if tmax is None else np.array(tmax, dtype=np.float64)
-    idx = np.full(n, -1, np.int32)
-    for s, (cen, rad) in enumerate(zip(spheres.centers, spheres.radii)):
-        f = o - cen[:, None]
-        a, b, c, disc = _roots(f, d, rad * rad)
-        ok = disc >= 0
-        q = -(b + np.copysign(np.sqrt(np.where(ok, disc, 0.0)), b))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t0, t1 = q / a, c / q
-        near, far = np.minimum(t0, t1), np.maximum(t0, t1)
-        t = np.where(near > 0, near, far)
-        hit = ok & (t > 0) & (t < best)
-        best = np.where(hit, t, best)
-        idx[hit] = s
-    if tmax is not None:
-        best[idx < 0] = np.inf
-    return best, idx
+    o, d = np.asarray(origins), np.asarray(dirs)
+    dtype = np.result_type(o.dtype, d.dtype, np.float32)
+    far = np.full(len(o), np.inf) if tmax is None else np.asarray(tmax)
+    t, idx = _closest_sphere(spheres.centers.astype(dtype), spheres.radii.astype(dtype),
+                             o.astype(dtype), d.astype(dtype), far.astype(dtype))
+    return np.asarray(t, np.float64), np.asarray(idx)
+
+
+@jax.jit
+def _closest_sphere(centers, radii, o, d, tmax):
+    origin, direction = (o[:, 0], o[:, 1], o[:, 2]), (d[:, 0], d[:, 1], d[:, 2])
+    best, idx = tmax, jnp.full(tmax.shape, -1, jnp.int32)
+    for s in range(radii.shape[0]):
+        t, hit = ray_sphere(tuple(centers[s]), radii[s], origin, direction)
+        hit = hit & (t < best)
+        best, idx = jnp.where(hit, t, best), jnp.where(hit, s, idx)
+    return jnp.where(idx >= 0, best, jnp.inf), idx
 
 
 def ray_sphere(center, radius, origin, direction) -> tuple[Array, Array]:

@@ -1,6 +1,7 @@
 """`jaxmis render SCENE ...`: the command-line front of the renderer."""
 
 import argparse
+import sys
 from pathlib import Path
 
 from .. import io
@@ -77,6 +78,14 @@ def add_render_parser(subparsers) -> None:
 
 
 def run_render(args) -> int:
+    try:
+        return _render(args)
+    except (ValueError, OSError) as error:  # bad input: a clear message, no traceback
+        print(f"jaxmis render: {error}", file=sys.stderr)
+        return 2
+
+
+def _render(args) -> int:
     check_output_path(args.out)
     config = RenderConfig(
         strategy=args.strategy, techniques=args.techniques, light_selection=args.light_selection,

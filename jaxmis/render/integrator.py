@@ -211,43 +211,50 @@ def shade(scene: SceneArrays, techniques: TechniqueSet, eps: float, origins: Vec
                    tuple(points), tuple(dists), tuple(oks))
 
 
-def rays_of(sh: Shading, techniques: TechniqueSet, eps: float) -> tuple[Array, Array, Array]:
-    """Origins, directions and far limits of each slot's ray, `[S, K, 3]`, `[S, K]`.
+def rays_of(sh: Shading, techniques: TechniqueSet, eps: float):
+    """Each slot's ray for Embree: `(origin, direction, tmax)` per slot, origin and direction
+    as `Vec3` of `[K]` arrays (stack them outside the kernel: see `Evaluation`).
 
     Rays start at the shading point offset off its surface. A shadow ray aims from there at
     the light point itself (not along the sample direction from the unshifted point, which
     can enter the light before its end) and stops `2 eps` short of it. Slots without a
     sample get a placeholder ray (unit direction, `tmax = 0`) whose result is ignored.
     """
-    origins, dirs, tmax = [], [], []
+    rays = []
     one, zero = jnp.ones_like(sh.x.x), jnp.zeros_like(sh.x.x)
     for s, name in enumerate(techniques.names):
         ok = sh.ok[s]
         w = V.select(ok, sh.directions[s], Vec3(zero, zero, one))
         origin = _offset(sh.x, sh.n, w, eps)
         if name == BSDF:
-            far = jnp.inf
+            far = jnp.full_like(zero, jnp.inf)
         else:
             to_light, dist = V.safe_normalize(V.sub(sh.light_point[s], origin))
             w = V.select(ok & (dist > 0), to_light, w)
             far = jnp.maximum(dist - 2 * eps, 0.0)
-        origins.append(_stack(origin))
-        dirs.append(_stack(w))
-        tmax.append(jnp.where(ok, far, 0.0))
-    return jnp.stack(origins), jnp.stack(dirs), jnp.stack(tmax)
+        rays.append((origin, w, jnp.where(ok, far, 0.0)))
+    return tuple(rays)
 
 
 class Evaluation(NamedTuple):
-    f: Array  # [K, S, 3]
-    pdfs: Array  # [K, S, N]
-    bad: Array  # [K] samples with non-finite values (dropped from the estimate)
+    """Samples of one pass: `f[k, s, c]`, `pdfs[k, s, i]` (technique `i`'s density at slot
+    `s`'s sample) and `bad[k]`, the samples with non-finite values (dropped: zero f and pdfs).
 
+    `evaluate` returns the components as tuples of `[K]` arrays and `stack_evaluation`
+    assembles the arrays. Keep them in separate jitted calls: stacking inside the kernel lets
+    XLA's CPU fusion recompute the shared per-sample work once per stacked element (measured
+    5-10x slower).
+    """
 
+    f: Array
+    pdfs: Array
+    bad: Array
 
 
 def evaluate(scene: SceneArrays, techniques: TechniqueSet, sh: Shading, hit_prim, visible,
-             eps: float) -> Evaluation:
-    """Integrand and every technique's density at each slot's sample.
+             eps: float):
+    """Integrand and every technique's density at each slot's sample, as
+    `(f, pdfs)`: `f[s]` an `RGB`, `pdfs[s][i]` arrays `[K]`.
 
     `hit_prim[s]` `[S, K]`: closest primitive of slot `s`'s ray (used for BSDF slots);
     `visible[s]`: slot `s`'s light sample is unoccluded (used for light slots).
@@ -267,11 +274,12 @@ def evaluate(scene: SceneArrays, techniques: TechniqueSet, sh: Shading, hit_prim
             seen = sh.ok[s] & visible[s]
         radiance = _emission(scene, techniques, light, w, y, seen)
         value, p_bsdf = B.eval_pdf(material, sh.wi, to_local(frame, w))
-        fs.append(jnp.stack(V.rgb_mul(radiance, value), axis=-1))
+        keep = sh.ok[s] & sh.valid
+        fs.append(RGB(*(jnp.where(keep, c, 0.0) for c in V.rgb_mul(radiance, value))))
         row = []
         for name_j, bound_j in zip(techniques.names, techniques.lights):
             if name_j == BSDF:
-                row.append(p_bsdf)
+                row.append(jnp.where(keep, p_bsdf, 0.0))
                 continue
             if bound_j is None:
                 density = _for_light(scene, techniques, light, lambda params, name_j=name_j:
@@ -280,10 +288,16 @@ def evaluate(scene: SceneArrays, techniques: TechniqueSet, sh: Shading, hit_prim
             else:
                 density = L.pdf(name_j, _gather_lights(scene, bound_j), sh.x, sh.n, w, y)
                 weight = (light == bound_j).astype(density.dtype)
-            row.append(jnp.where(light >= 0, weight * density, 0.0))
-        pdf_rows.append(jnp.stack(row, axis=-1) * sh.ok[s][:, None])
-    f = jnp.stack(fs, axis=1) * sh.valid[:, None, None]
-    pdfs = jnp.stack(pdf_rows, axis=1) * sh.valid[:, None, None]
+            row.append(jnp.where(keep & (light >= 0), weight * density, 0.0))
+        pdf_rows.append(tuple(row))
+    return tuple(fs), tuple(pdf_rows)
+
+
+def stack_evaluation(parts) -> Evaluation:
+    """The arrays of `evaluate`'s output, non-finite samples dropped and counted."""
+    fs, pdf_rows = parts
+    f = jnp.stack([jnp.stack(c, axis=-1) for c in fs], axis=1)
+    pdfs = jnp.stack([jnp.stack(r, axis=-1) for r in pdf_rows], axis=1)
     good = jnp.all(jnp.isfinite(f), axis=-1) & jnp.all(jnp.isfinite(pdfs), axis=-1)
     f = jnp.where(good[..., None], f, 0.0)
     pdfs = jnp.where(good[..., None], pdfs, 0.0)

@@ -28,6 +28,7 @@ from .integrator import (
     evaluate,
     rays_of,
     shade,
+    stack_evaluation,
 )
 from .scene import Scene
 from .strategies import Strategy
@@ -165,6 +166,9 @@ def _evaluate(arrays, sh, hit_prim, visible, *, techniques, eps):
     return evaluate(arrays, techniques, sh, hit_prim, visible, eps)
 
 
+_stack_evaluation = jax.jit(stack_evaluation)
+
+
 def trace_pass(p: PreparedScene, arrays: SceneArrays, pixels, key, timing: dict):
     """One pass over the pixels `pixels` (a tile): (Shading, Evaluation, tracing results).
 
@@ -182,9 +186,11 @@ def trace_pass(p: PreparedScene, arrays: SceneArrays, pixels, key, timing: dict)
     prim = p.tracer.closest_hit(o, d).prim
     timing["embree"] += time.perf_counter() - start
     start = time.perf_counter()
-    sh, (ro, rd, rt) = _shade_and_rays(arrays, jnp.asarray(o), jnp.asarray(d), jnp.asarray(prim),
-                                       k_shade, techniques=tech, eps=eps)
-    ro, rd, rt = np.asarray(ro), np.asarray(rd), np.asarray(rt)
+    sh, rays = _shade_and_rays(arrays, jnp.asarray(o), jnp.asarray(d), jnp.asarray(prim),
+                               k_shade, techniques=tech, eps=eps)
+    ro = np.stack([np.stack([np.asarray(c) for c in r[0]], -1) for r in rays])  # [S, K, 3]
+    rd = np.stack([np.stack([np.asarray(c) for c in r[1]], -1) for r in rays])
+    rt = np.stack([np.asarray(r[2]) for r in rays])
     timing["jax"] += time.perf_counter() - start
     start = time.perf_counter()
     slots = len(tech)
@@ -201,8 +207,8 @@ def trace_pass(p: PreparedScene, arrays: SceneArrays, pixels, key, timing: dict)
         visible[light] = ~blocked.reshape(len(light), tile)
     timing["embree"] += time.perf_counter() - start
     start = time.perf_counter()
-    ev = _evaluate(arrays, sh, jnp.asarray(hit_prim), jnp.asarray(visible), techniques=tech,
-                   eps=eps)
+    ev = _stack_evaluation(_evaluate(arrays, sh, jnp.asarray(hit_prim), jnp.asarray(visible),
+                                     techniques=tech, eps=eps))
     jax.block_until_ready(ev)
     timing["jax"] += time.perf_counter() - start
     return sh, ev, (prim, hit_prim, visible)
@@ -247,7 +253,9 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True) -> Rend
     warm = {k: 0.0 for k in timing}
     pixels0 = jnp.asarray(np.minimum(np.arange(tile), pixels_total - 1), jnp.int32)
     _, ev, _ = trace_pass(prepared, prepared.arrays, pixels0, jax.random.fold_in(base, 2**32 - 1), warm)
-    jax.block_until_ready(strategy.add_pass(states[0], ev.pdfs, ev.f, 0))
+    warm_state = strategy.add_pass(states[0], ev.pdfs, ev.f, 0)
+    jax.block_until_ready(strategy.finalize(warm_state, 2 * strategy.fan_batch * max(
+        strategy.train_passes, 1)))
     compile_seconds = time.perf_counter() - compile_start
     granule = strategy.fan_batch if strategy.name == "fan" else 1
     start = time.perf_counter()
@@ -327,7 +335,8 @@ def fixed_intersection_estimate(prepared: PreparedScene, pixels, key, *, beta: f
         o, d = prepared.camera.generate_rays(pixels, jitter)
         sh, _ = _shade_and_rays(arrays, o, d, jnp.asarray(prim), k_shade, techniques=tech,
                                 eps=eps)
-        ev = evaluate(arrays, tech, sh, jnp.asarray(hit_prim), jnp.asarray(visible), eps)
+        ev = stack_evaluation(evaluate(arrays, tech, sh, jnp.asarray(hit_prim),
+                                       jnp.asarray(visible), eps))
         state = strategy.add_pass(strategy.init(pixels.shape[0], o.dtype), ev.pdfs, ev.f, 0)
         return state["sum"] + jnp.stack(sh.emission, -1)
 
