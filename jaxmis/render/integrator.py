@@ -128,9 +128,10 @@ def _gather_lights(scene: SceneArrays, idx) -> L.LightParams:
         e2=jax.tree.map(take, p.e2), radius=take(p.radius), radiance=jax.tree.map(take, p.radiance))
 
 
-# Up to this many lights, light functions run once per light with that light's parameters as
-# scalars (and only its kind's code) and are selected per sample: several times faster than
-# gathering per-sample parameters, which makes the kernels memory-bound.
+# Up to this many lights, light densities and emission run once per light with that light's
+# parameters as scalars (and only its kind's code) and are selected per sample: faster than
+# gathering per-sample parameters, which makes those cheap kernels memory-bound. (Sampling,
+# which is costlier per light, gathers.)
 PER_LIGHT_MAX = 8
 
 
@@ -196,8 +197,8 @@ def shade(scene: SceneArrays, techniques: TechniqueSet, eps: float, origins: Vec
             continue
         if bound is None:
             idx, _, _ = L.select_light(scene.selection, u0)
-            ls = _for_light(scene, techniques, idx,
-                            lambda params, name=name: L.sample(name, params, x, n, u1, u2))
+            # gathered parameters: sampling every light and selecting costs more here
+            ls = L.sample(name, _gather_lights(scene, idx), x, n, u1, u2)
         else:
             idx = jnp.full(prim.shape, bound, jnp.int32)
             ls = L.sample(name, _gather_lights(scene, bound), x, n, u1, u2)

@@ -106,7 +106,7 @@ def prepare(scene: Scene, config: RenderConfig, dtype=jnp.float32) -> PreparedSc
     merged, source = merge([s.mesh for s in meshes]) if meshes else (None, np.zeros(0, int))
     sph = Spheres(np.array([s.sphere[0] for s in spheres]).reshape(-1, 3),
                   np.array([s.sphere[1] for s in spheres], float))
-    tracer = RayTracer(merged, sph, threads=config.threads)
+    tracer = RayTracer(merged, sph, threads=config.threads, chunk_size=1 << 14)
     num_tri = tracer.num_triangles
     prim_material = np.concatenate([
         np.array([material_id[meshes[k].material] for k in source], np.int32),
