@@ -18,12 +18,17 @@ demo: venv
 	$(PY) experiments/toy_study.py
 	$(PY) experiments/toy_table.py
 	$(PY) experiments/weights_figure.py
+	$(PY) experiments/fit_study.py
+	$(PY) experiments/fit_report.py
+	$(PY) experiments/render_study.py
+	$(PY) experiments/render_report.py
 
 test: venv
 	$(PY) -m pytest -n 2 -q
 
 bench: venv
 	$(PY) benchmarks/bench_solve.py
+	$(PY) benchmarks/bench_render.py
 
 clean:
 	rm -rf $(VENV) results

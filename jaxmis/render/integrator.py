@@ -121,11 +121,7 @@ def _stack(v: Vec3) -> Array:
 
 
 def _gather_lights(scene: SceneArrays, idx) -> L.LightParams:
-    p = scene.lights
-    take = lambda a: a[idx]  # noqa: E731
-    return dataclasses.replace(
-        p, kind=take(p.kind), p0=jax.tree.map(take, p.p0), e1=jax.tree.map(take, p.e1),
-        e2=jax.tree.map(take, p.e2), radius=take(p.radius), radiance=jax.tree.map(take, p.radiance))
+    return L.LightTable(scene.lights).gather(idx)
 
 
 # Up to this many lights, light densities and emission run once per light with that light's
