@@ -386,7 +386,11 @@ def test_area_emitter_rejects_bad_radiance(radiance):
 def test_nan_material_samples_dropped_and_counted():
     """A NaN reflectance (materials are not validated) makes every sample non-finite: all
     are counted and dropped, the image stays finite (zero)."""
-    scene = H.rect_scene(plane_material=B.diffuse(math.nan))
+    with pytest.raises(ValueError, match="finite"):
+        B.diffuse(math.nan)
+    # bypass the constructor's check, as a corrupted material table would
+    scene = H.rect_scene(plane_material=dataclasses.replace(B.diffuse(0.5),
+                                                            reflectance=(math.nan,) * 3))
     spp = 4
     res = render(scene, RenderConfig(strategy="single", techniques=("spherical",), spp=spp),
                  progress=False)

@@ -253,6 +253,8 @@ def sample_full_normal(dist: int, au: Array, av: Array, ux: Array, uy: Array) ->
 
 def _rgb3(v) -> tuple[float, float, float]:
     a = np.broadcast_to(np.asarray(v, dtype=np.float64), (3,))
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"material parameter must be finite, got {v!r}")
     return (float(a[0]), float(a[1]), float(a[2]))
 
 
@@ -296,6 +298,8 @@ def rough_conductor(alpha=0.1, eta=0.0, k=1.0, distribution: str = "ggx", specul
     (along the frame's `s`/`t` axes)."""
     au = float(alpha if alpha_u is None else alpha_u)
     av = float(alpha if alpha_v is None else alpha_v)
+    if not (np.isfinite(au) and np.isfinite(av) and au > 0 and av > 0):
+        raise ValueError(f"rough_conductor: roughness must be finite and > 0, got {au}, {av}")
     if (alpha_u is None) != (alpha_v is None):
         raise ValueError("give both alpha_u and alpha_v, or neither")
     return Material(kind=CONDUCTOR, specular=_rgb3(specular), eta=_rgb3(eta), k=_rgb3(k),
@@ -310,6 +314,8 @@ def rough_plastic(reflectance=0.5, alpha=0.1, distribution: str = "ggx", int_ior
     (`reflectance`) under a rough dielectric coat of relative IOR `int_ior / ext_ior`.
     Isotropic roughness only (as in Mitsuba). Note Mitsuba's default distribution is
     Beckmann; here it is GGX."""
+    if not (np.isfinite(alpha) and alpha > 0):
+        raise ValueError(f"rough_plastic: roughness must be finite and > 0, got {alpha}")
     if int_ior <= 0 or ext_ior <= 0 or int_ior == ext_ior:
         raise ValueError("rough_plastic: the IORs must be positive and differ")
     return Material(kind=PLASTIC, reflectance=_rgb3(reflectance), specular=_rgb3(specular),
