@@ -56,7 +56,8 @@ def accumulate_system(
     heuristic: str = "balance",
     beta: float = 2.0,
 ) -> tuple[Float[Array, "... techniques techniques"], Float[Array, "..."]]:
-    r"""MIS estimates of $A_{ik} = \int p_i p_k / d$ and $b_i = \int f p_i / d$, $d = \sum_j n_j p_j$.
+    r"""MIS estimates of $A_{ik} = \int p_i p_k / d$ and $b_i = \int f p_i / d$
+    ($d = \sum_j n_j p_j$).
 
     Each sample adds $\frac{w_t}{n_t p_t}\,p_i p_k / d$ to $\hat A_{ik}$ and
     $\frac{w_t}{n_t p_t}\,f\,p_i / d$ to $\hat b_i$, with $w$ the `heuristic` weights ('balance':

@@ -1,8 +1,7 @@
-import jax
-from jax.test_util import check_grads
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from jax.test_util import check_grads
 
 from jaxmis import solve
 from jaxmis.estimators import technique_index
@@ -114,7 +113,6 @@ def test_owen_zhou_equals_the_balance_direct_estimate():
 def test_fan_ridge_tends_to_owen_zhou_as_ridge_vanishes():
     rng = np.random.default_rng(6)
     counts = np.array([4, 4])
-    technique = technique_index(counts)
     x = rng.uniform(size=(1, 8))
     pdfs = np.stack([np.ones_like(x), 2 * x], axis=-1)
     f = np.exp(x) + x**3
@@ -123,4 +121,3 @@ def test_fan_ridge_tends_to_owen_zhou_as_ridge_vanishes():
               for lam in (1.0, 1e-2, 1e-4, 1e-6)]
     assert errors[-1] < 1e-5 * abs(float(oz)), errors
     assert all(e1 > e2 for e1, e2 in zip(errors, errors[1:])), errors
-    del technique

@@ -74,7 +74,6 @@ class PreparedScene:
     arrays: SceneArrays
     camera: PerspectiveCamera
     techniques: TechniqueSet
-    num_lights: int
 
 
 def _lights_of(shape) -> list:
@@ -141,7 +140,7 @@ def prepare(scene: Scene, config: RenderConfig, dtype=jnp.float32) -> PreparedSc
     width, height = config.resolution or (scene.sensor.width, scene.sensor.height)
     camera = PerspectiveCamera(width, height, scene.sensor.fov, scene.sensor.fov_axis,
                                scene.sensor.to_world)
-    return PreparedScene(tracer, arrays, camera, techniques, len(light_list))
+    return PreparedScene(tracer, arrays, camera, techniques)
 
 
 def _check_memory(pixels: int, techniques: int, layers: bool) -> None:
@@ -252,10 +251,11 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True) -> Rend
     compile_start = time.perf_counter()
     warm = {k: 0.0 for k in timing}
     pixels0 = jnp.asarray(np.minimum(np.arange(tile), pixels_total - 1), jnp.int32)
-    _, ev, _ = trace_pass(prepared, prepared.arrays, pixels0, jax.random.fold_in(base, 2**32 - 1), warm)
+    warm_key = jax.random.fold_in(base, 2**32 - 1)
+    _, ev, _ = trace_pass(prepared, prepared.arrays, pixels0, warm_key, warm)
     warm_state = strategy.add_pass(states[0], ev.pdfs, ev.f, 0)
-    jax.block_until_ready(strategy.finalize(warm_state, 2 * strategy.fan_batch * max(
-        strategy.train_passes, 1)))
+    warm_passes = 2 * strategy.fan_batch * strategy.train_passes  # valid for every strategy
+    jax.block_until_ready(strategy.finalize(warm_state, warm_passes))
     compile_seconds = time.perf_counter() - compile_start
     granule = strategy.fan_batch if strategy.name == "fan" else 1
     start = time.perf_counter()

@@ -46,7 +46,8 @@ class Strategy:
         if self.name not in STRATEGIES:
             raise ValueError(f"strategy {self.name!r}: expected one of {', '.join(STRATEGIES)}")
         if self.ab_heuristic not in ("balance", "power"):
-            raise ValueError(f"ab_heuristic must be 'balance' or 'power', got {self.ab_heuristic!r}")
+            raise ValueError(
+                f"ab_heuristic must be 'balance' or 'power', got {self.ab_heuristic!r}")
         for field in ("update", "train_passes", "fan_batch"):
             if getattr(self, field) < 1:
                 raise ValueError(f"{field} must be >= 1, got {getattr(self, field)}")
