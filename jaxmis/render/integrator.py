@@ -103,7 +103,6 @@ class Shading(NamedTuple):
     wi: Vec3  # toward the camera, local frame
     material: Array  # [K] material id at the camera hit
     emission: RGB  # directly visible emission
-    origin: Vec3  # shading point offset for rays toward the upper side
     directions: tuple[Vec3, ...]  # [S] sampled directions (world)
     light: tuple[Array, ...]  # [S] sampled light per light slot (-1 for BSDF slots)
     light_point: tuple[Vec3, ...]  # [S] sampled light points
@@ -168,7 +167,7 @@ def _emission(scene: SceneArrays, techniques, light, w: Vec3, y: Vec3, valid) ->
     return V.select(valid & (light >= 0), le, RGB(*(jnp.zeros_like(c) for c in le)))
 
 
-def shade(scene: SceneArrays, techniques: TechniqueSet, eps: float, origins: Vec3, dirs: Vec3,
+def shade(scene: SceneArrays, techniques: TechniqueSet, origins: Vec3, dirs: Vec3,
           prim, u) -> Shading:
     """Camera hits and one sampled direction per technique slot; `u` is `[K, 3 S]`."""
     valid, x, n = _surface(scene, prim, origins, dirs)
@@ -202,8 +201,7 @@ def shade(scene: SceneArrays, techniques: TechniqueSet, eps: float, origins: Vec
         points.append(ls.y)
         dists.append(ls.dist)
         oks.append(valid & (ls.pdf > 0))
-    origin = _offset(x, n, w_cam, eps)
-    return Shading(valid, x, n, wi, material_id, emission, origin, tuple(directions), tuple(light),
+    return Shading(valid, x, n, wi, material_id, emission, tuple(directions), tuple(light),
                    tuple(points), tuple(dists), tuple(oks))
 
 

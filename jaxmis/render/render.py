@@ -156,7 +156,7 @@ def _check_memory(pixels: int, techniques: int, layers: bool) -> None:
 @functools.partial(jax.jit, static_argnames=("techniques", "eps"))
 def _shade_and_rays(arrays, o, d, prim, key, *, techniques, eps):
     u = jax.random.uniform(key, (o.shape[0], RANDOMS_PER_SLOT * len(techniques)), o.dtype)
-    sh = shade(arrays, techniques, eps, _v3(o), _v3(d), prim, u)
+    sh = shade(arrays, techniques, _v3(o), _v3(d), prim, u)
     return sh, rays_of(sh, techniques, eps)
 
 
