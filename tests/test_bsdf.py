@@ -13,15 +13,6 @@ from jaxmis.render import bsdf as B
 from jaxmis.render.frame import frame_from_normal, to_local, to_world
 from jaxmis.render.vec import Vec3
 
-
-@pytest.fixture(autouse=True, scope="module")
-def _x64():
-    prev = jax.config.jax_enable_x64
-    jax.config.update("jax_enable_x64", True)
-    yield
-    jax.config.update("jax_enable_x64", prev)
-
-
 ETA = [0.2, 0.92, 1.1]
 K = [3.9, 2.45, 2.2]
 RGB_REFL = [0.2, 0.5, 0.8]

@@ -17,15 +17,6 @@ from jaxmis.render import lights as L
 from jaxmis.render.frame import frame_from_normal, to_world
 from jaxmis.render.vec import Vec3
 
-
-@pytest.fixture(autouse=True, scope="module")
-def _x64():
-    prev = jax.config.jax_enable_x64
-    jax.config.update("jax_enable_x64", True)
-    yield
-    jax.config.update("jax_enable_x64", prev)
-
-
 X = (0.1, 0.05, 0.0)
 N_UP = (0.0, 0.0, 1.0)
 N_TILT = tuple(np.array([1.0, 0.0, 0.3]) / np.linalg.norm([1.0, 0.0, 0.3]))
