@@ -93,7 +93,9 @@ def _add_render(subparsers) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """The parser with every subcommand in `COMMANDS`."""
-    parser = argparse.ArgumentParser(prog="jaxmis", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="jaxmis", description="Optimal multiple importance sampling: 1D studies (toy) and "
+        "a direct-illumination renderer with every MIS strategy (render).")
     subparsers = parser.add_subparsers(dest="command", required=True)
     for add in COMMANDS:
         add(subparsers)
