@@ -17,6 +17,8 @@ from jaxtyping import Array, ArrayLike, Float, Int
 
 from . import weights as _weights
 from .solve import AlphaSolution, SolveStatus, accumulate_system, solve_alpha
+from .weights import own_technique as _own
+from .weights import sample_factors as sample_factors
 
 WeightFn = Callable[[Array, Array], Array]  # (pdfs [..., N], counts [N]) -> weights [..., N]
 
@@ -27,26 +29,6 @@ def technique_index(counts) -> np.ndarray:
     if counts.ndim != 1 or np.any(counts < 1) or np.any(counts != np.round(counts)):
         raise ValueError(f"counts must be positive integers per technique, got {counts}")
     return np.repeat(np.arange(len(counts)), counts.astype(int))
-
-
-def _own(values, technique):
-    """`values[..., s, technique[s]]`."""
-    technique = jnp.asarray(technique)
-    return values[..., jnp.arange(technique.shape[0]), technique]
-
-
-def sample_factors(
-    pdfs: Float[ArrayLike, "... samples techniques"],
-    technique: Int[ArrayLike, " samples"],
-    counts: Float[ArrayLike, " techniques"],
-    weight_fn: WeightFn = _weights.balance,
-) -> Float[Array, "... samples"]:
-    r"""$w_t / (n_t p_t)$ at each sample, $t$ the technique that drew it (0 where $p_t = 0$):
-    the factor that multiplies $f$ in the multi-sample MIS estimator."""
-    pdfs = jnp.asarray(pdfs)
-    counts = jnp.asarray(counts, dtype=pdfs.dtype)
-    w = _own(weight_fn(pdfs, counts), technique)
-    return _weights._safe_divide(w, counts[jnp.asarray(technique)] * _own(pdfs, technique))
 
 
 def heuristic(

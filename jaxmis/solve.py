@@ -32,21 +32,6 @@ class AlphaSolution(NamedTuple):
     rank: Array  # [...] int32, number of techniques kept
 
 
-def _sample_factor(pdfs, technique, counts, heuristic, beta):
-    r"""Per-sample $w_t / (n_t p_t)$ for the technique $t$ that drew each sample."""
-    counts = jnp.asarray(counts, dtype=pdfs.dtype)
-    if heuristic == "balance":
-        mixture = jnp.sum(counts * pdfs, axis=-1)
-        return _weights._safe_divide(1.0, mixture)
-    if heuristic != "power":
-        raise ValueError(f"heuristic must be 'balance' or 'power', got {heuristic!r}")
-    w = _weights.power(pdfs, counts, beta)
-    samples = jnp.arange(technique.shape[0])
-    own = w[..., samples, technique]
-    own_q = counts[technique] * pdfs[..., samples, technique]
-    return _weights._safe_divide(own, own_q)
-
-
 def accumulate_system(
     pdfs: Float[ArrayLike, "... samples techniques"],
     f: Float[ArrayLike, "..."],
@@ -69,10 +54,13 @@ def accumulate_system(
     f = jnp.asarray(f, dtype=pdfs.dtype)
     technique = jnp.asarray(technique)
     counts = jnp.asarray(counts, dtype=pdfs.dtype)
+    if heuristic not in ("balance", "power"):
+        raise ValueError(f"heuristic must be 'balance' or 'power', got {heuristic!r}")
+    weight_fn = (_weights.balance if heuristic == "balance"
+                 else functools.partial(_weights.power, beta=beta))
     mixture = jnp.sum(counts * pdfs, axis=-1)
-    g = _sample_factor(pdfs, technique, counts, heuristic, beta) * _weights._safe_divide(
-        1.0, mixture
-    )
+    g = _weights.sample_factors(pdfs, technique, counts, weight_fn) * _weights._safe_divide(
+        1.0, mixture)
     gp = g[..., None] * pdfs
     A = jnp.einsum("...si,...sk->...ik", gp, pdfs)
     if f.ndim == pdfs.ndim:

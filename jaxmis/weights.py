@@ -9,7 +9,7 @@ finite for zero densities (double-`where`).
 """
 
 import jax.numpy as jnp
-from jaxtyping import Array, ArrayLike, Float
+from jaxtyping import Array, ArrayLike, Float, Int
 
 
 def _safe_divide(num, den):
@@ -119,3 +119,25 @@ def optimal_contribution(
     residual = f[..., None] - jnp.sum(alpha * pdfs, axis=-1, keepdims=True)
     value = alpha / counts + _safe_divide(residual, mixture)
     return jnp.where(pdfs > 0, value, 0.0)
+
+
+def own_technique(values, technique):
+    """`values[..., s, technique[s]]`: each sample's entry for the technique that drew it."""
+    technique = jnp.asarray(technique)
+    return values[..., jnp.arange(technique.shape[0]), technique]
+
+
+def sample_factors(
+    pdfs: Float[ArrayLike, "... samples techniques"],
+    technique: Int[ArrayLike, " samples"],
+    counts: Float[ArrayLike, " techniques"],
+    weight_fn=balance,
+) -> Float[Array, "... samples"]:
+    r"""$w_t / (n_t p_t)$ at each sample, $t$ the technique that drew it (0 where $p_t = 0$):
+    the factor that multiplies $f$ in the multi-sample MIS estimator. `weight_fn(pdfs,
+    counts)` gives all techniques' weights at a point."""
+    pdfs = jnp.asarray(pdfs)
+    counts = jnp.asarray(counts, dtype=pdfs.dtype)
+    w = own_technique(weight_fn(pdfs, counts), technique)
+    own_q = counts[jnp.asarray(technique)] * own_technique(pdfs, technique)
+    return _safe_divide(w, own_q)
