@@ -13,13 +13,15 @@ import argparse
 from pathlib import Path
 
 from jaxmis import io
+from jaxmis.estimators import make_strategy
 from jaxmis.render.builtin import builtin_scene
 from jaxmis.render.output import write_render
 from jaxmis.render.render import RenderConfig, render
 
 
-def _m(strategy, techniques, **extra):
-    return {"strategy": strategy, "techniques": tuple(techniques.split(",")), **extra}
+def _m(strategy, techniques, light_selection="uniform", **options):
+    return {"strategy": make_strategy(strategy, **options),
+            "techniques": tuple(techniques.split(",")), "light_selection": light_selection}
 
 
 # The methods per scene: named (strategy, techniques, options). The light techniques follow
@@ -33,7 +35,7 @@ METHODS = {
         "maximum": _m("maximum", "bsdf,spherical"),
         "cutoff": _m("cutoff", "bsdf,spherical"),
         "optimal": _m("optimal", "bsdf,spherical"),
-        "optimal-power-ab": _m("optimal", "bsdf,spherical", ab_heuristic="power"),
+        "optimal-power-ab": _m("optimal", "bsdf,spherical", ab="power"),
         "optimal-progressive": _m("optimal-progressive", "bsdf,spherical"),
         "optimal-trained": _m("optimal-trained", "bsdf,spherical"),
         "optimal-indep": _m("optimal-indep", "bsdf,spherical"),

@@ -170,7 +170,7 @@ def _regression_rows(pdfs, f, counts):
     counts = jnp.asarray(counts, dtype=pdfs.dtype)
     p_c = jnp.sum(counts * pdfs, axis=-1) / jnp.sum(counts)
     inv = _weights._safe_divide(1.0, p_c)
-    return pdfs * inv[..., None], f * inv
+    return pdfs * inv[..., None], f * (inv[..., None] if f.ndim == pdfs.ndim else inv)
 
 
 def owen_zhou(
@@ -191,6 +191,24 @@ def owen_zhou(
     return jnp.sum(h, axis=-1)
 
 
+def fan_system(
+    pdfs: Float[ArrayLike, "... samples techniques"],
+    f: Float[ArrayLike, "..."],
+    counts: Float[ArrayLike, " techniques"],
+) -> tuple[Float[Array, "... techniques techniques"], Float[Array, "..."]]:
+    r"""Fan et al.'s normal equations $D^T D$, $D^T f$ of one batch of samples (`counts[i]`
+    of technique $i$ in the batch): rows $(1, d_1, \dots, d_{N-1})$, the regressors
+    $d_k = p_k / p_c$ with the last technique's column dropped, observations $f / p_c$.
+    `f` is `[..., S]` or `[..., S, C]` (channels share $D$)."""
+    pdfs = jnp.asarray(pdfs)
+    d, y = _regression_rows(pdfs, jnp.asarray(f, dtype=pdfs.dtype), counts)
+    rows = jnp.concatenate([jnp.ones_like(d[..., :1]), d[..., :-1]], axis=-1)
+    gram = jnp.einsum("...si,...sk->...ik", rows, rows)
+    if y.ndim == pdfs.ndim:
+        return gram, jnp.einsum("...si,...sc->...ic", rows, y)
+    return gram, jnp.einsum("...si,...s->...i", rows, y)
+
+
 def fan_ridge(
     pdfs: Float[ArrayLike, "... batches samples techniques"],
     f: Float[ArrayLike, "... batches samples"],
@@ -200,15 +218,11 @@ def fan_ridge(
 ) -> Float[Array, "..."]:
     r"""Fan et al.'s ridge-regularized regression, the supplement's Algorithm 3.
 
-    Per batch of $M = \sum n_i$ samples: rows $(1, d_1, \dots, d_{N-1})$ (the last technique's
-    column dropped) accumulated directly into $D^T D$ and $D^T f$, then
-    $(D^T D + \lambda I) h = D^T f$ is solved and $\sum h$ taken. Returns the mean over batches.
+    Per batch of $M = \sum n_i$ samples: `fan_system`, then $(D^T D + \lambda I) h = D^T f$
+    is solved and $\sum h$ taken. Returns the mean over batches.
     """
     pdfs = jnp.asarray(pdfs)
-    d, y = _regression_rows(pdfs, jnp.asarray(f, dtype=pdfs.dtype), counts)
-    rows = jnp.concatenate([jnp.ones_like(d[..., :1]), d[..., :-1]], axis=-1)
-    gram = jnp.einsum("...si,...sk->...ik", rows, rows)
-    rhs = jnp.einsum("...si,...s->...i", rows, y)
+    gram, rhs = fan_system(pdfs, f, counts)
     gram = gram + ridge * jnp.eye(gram.shape[-1], dtype=gram.dtype)
     h = solve_alpha(gram, rhs).alpha
     return jnp.mean(jnp.sum(h, axis=-1), axis=-1)

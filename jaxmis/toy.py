@@ -614,16 +614,9 @@ def estimates(
     out["direct"] = _est.direct(p, f, technique, counts)[0]
     out["power_ab"] = _est.direct(p, f, technique, counts, heuristic="power", beta=beta)[0]
     out["independent"] = _est.independent(p, f, technique, counts)
-    out["trained"] = _est.trained(
-        p[..., :pilot, :, :],
-        f[..., :pilot, :],
-        p[..., pilot:, :, :],
-        f[..., pilot:, :],
-        technique,
-        counts,
-    )
+    out["trained"] = _est.trained(p, f, technique, counts, train=pilot)
     out["progressive"] = _est.progressive(p, f, technique, counts, update=update)
-    out["fan"] = _solve.fan_ridge(p, f, counts, ridge=ridge)
+    out["fan"] = _est.fan(p, f, technique, counts, ridge=ridge)
     flat = x.shape[:-2] + (x.shape[-2] * x.shape[-1],)
     out["owen_zhou"] = _solve.owen_zhou(p.reshape(*flat, -1), f.reshape(flat), counts)
     return out

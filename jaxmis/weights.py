@@ -141,3 +141,39 @@ def sample_factors(
     w = own_technique(weight_fn(pdfs, counts), technique)
     own_q = counts[jnp.asarray(technique)] * own_technique(pdfs, technique)
     return _safe_divide(w, own_q)
+
+
+def isolate_zero_samples(
+    pdfs: Float[ArrayLike, "... samples techniques"],
+    f: Float[ArrayLike, "... samples"],
+    technique: Int[ArrayLike, " samples"],
+) -> Float[Array, "... samples techniques"]:
+    r"""Densities that keep every optimal-MIS estimator unbiased where the densities a renderer
+    can evaluate are not the ones it samples with (occlusion, failed samples).
+
+    At a sample with $f = 0$ (every channel, if `f` has a trailing channel axis: then `f` is
+    `[..., S, C]`), every technique's density but the drawing one's is set to 0, and the
+    drawing one's to 1 where it was 0 (a failed sample: no direction at all).
+
+    Why this is right: split the domain into the shared part $S = \{f \ne 0\}$ and, for each
+    technique $i$, a private copy $Z_i$ of the points where its samples have $f = 0$. On $Z_i$
+    only technique $i$ has density. If on $S$ every density is the true one, the exact system
+    has $A_{ik} = \int_S p_i p_k / \sum_j n_j p_j + \delta_{ik} P_i(Z_i) / n_i$, hence
+    $\sum_i n_i A_{ik} = P_k(S) + P_k(Z_k) = 1$ and $\sum_k \alpha_k = F$ for its solution.
+    The control-variate estimator has expectation, for *any* $\alpha$,
+    $\sum_k \alpha_k + \int_S f - \sum_k \alpha_k P_k(S) - \sum_i n_i P_i(Z_i)\,\alpha_i/n_i
+    = F$: a sample on $Z_i$ contributes $(0 - \alpha_i q_i)/(n_i q_i) = -\alpha_i / n_i$,
+    whatever $q_i > 0$. So only the densities at samples with $f \ne 0$ must be true ones,
+    which a first-hit renderer gives (there the sample is an unoccluded light point, the same
+    point whichever technique drew it). Heuristic weights only matter where $f \ne 0$: they
+    are unchanged.
+    """
+    pdfs = jnp.asarray(pdfs)
+    f = jnp.asarray(f)
+    zero = jnp.all(f == 0, axis=-1) if f.ndim == pdfs.ndim else f == 0
+    technique = jnp.asarray(technique)
+    own = own_technique(pdfs, technique)
+    own = jnp.where(own > 0, own, 1.0)
+    mine = technique[:, None] == jnp.arange(pdfs.shape[-1])
+    isolated = jnp.where(mine, own[..., None], 0.0)
+    return jnp.where(zero[..., None], isolated, pdfs)

@@ -38,7 +38,7 @@ from jaxmis.render.render import (
     trace_pass,
 )
 from jaxmis.render.scene import AreaEmitter, Scene, Sensor
-from jaxmis.render.strategies import Strategy
+from jaxmis.estimators import Power, make_strategy
 
 K_SIGMA = 4.0
 SPP = 64
@@ -54,8 +54,8 @@ EXPECTED = {"rects": H.expected_image(H.rect_radiance),
 @functools.cache
 def rendered(scene: str, techniques: tuple, strategy: str = "single", spp: int = SPP,
              light_selection: str = "uniform", seed: int = 1, **kw):
-    cfg = RenderConfig(strategy=strategy, techniques=techniques, spp=spp, seed=seed,
-                       light_selection=light_selection, layers=True, **kw)
+    cfg = RenderConfig(strategy=make_strategy(strategy, **kw), techniques=techniques, spp=spp,
+                       seed=seed, light_selection=light_selection, layers=True)
     return render(SCENES[scene], cfg, progress=False)
 
 
@@ -78,8 +78,9 @@ def stats_of(res, scene: str) -> Stats:
     var = res.layers["variance"].astype(np.float64)
     assert np.all(np.isfinite(img)), "image has non-finite pixels"
     assert np.all(np.isfinite(var)) and np.all(var >= 0), "variance layer not finite/>= 0"
-    # grey scene: the three channels hold the same samples
-    np.testing.assert_allclose(img[..., 1:], img[..., :1].repeat(2, -1), rtol=1e-5, atol=1e-7)
+    # grey scene: the three channels hold the same samples (float32 solves of the few-pass
+    # systems may round the channels apart by ~1e-5)
+    np.testing.assert_allclose(img[..., 1:], img[..., :1].repeat(2, -1), rtol=1e-4, atol=1e-7)
     d = img[..., 0] - EXPECTED[scene]
     p = d.size
     return Stats(err=float(d.mean()), se=float(np.sqrt(var[..., 0].sum()) / p),
@@ -199,12 +200,12 @@ def test_direct_optimal_estimators_converge(strategy):
 def test_fan_bias_shrinks_with_the_batch():
     """Fan et al.'s per-batch ridge regression is biased by design. Ridge -> 0 does *not*
     remove the bias: it becomes Owen & Zhou's regression on each batch of
-    M = fan_batch x techniques samples, biased by O(1/M) (the coefficients are fitted on the
+    M = batch x techniques samples, biased by O(1/M) (the coefficients are fitted on the
     samples they correct; measured +18 % at batch 4 here). So check the O(1/M) behaviour
     instead: at ridge 1e-3 the bias at least halves from batch 4 to batch 16 (1/M predicts
     4x), and at batch 16 fan agrees with the balance heuristic. Biases are printed."""
     mean = EXPECTED["rects"].mean()
-    runs = {(batch, ridge): stats_of(rendered("rects", TRIPLE, "fan", fan_batch=batch,
+    runs = {(batch, ridge): stats_of(rendered("rects", TRIPLE, "fan", batch=batch,
                                               ridge=ridge), "rects")
             for batch, ridge in [(4, 1.0), (4, 1e-3), (16, 1e-3)]}
     for (batch, ridge), st in runs.items():
@@ -269,8 +270,9 @@ def grad_setup():
         """A full pass (tracing included) of the rebuilt scene with the same key."""
         p = prepare(_grad_scene(alpha, radiance), GRAD_CFG, dtype=jnp.float64)
         sh, ev, _ = trace_pass(p, p.arrays, pixels, key, {"embree": 0.0, "jax": 0.0})
-        strategy = Strategy("power", len(p.techniques))
-        est = strategy.add_pass(strategy.init(GRAD_PIXELS, jnp.float64), ev.pdfs, ev.f, 0)
+        counts = (1,) * len(p.techniques)
+        est = Power().add(counts, Power().init(counts, (GRAD_PIXELS,), 3, jnp.float64),
+                          ev.pdfs, ev.f)
         return est["sum"] + jnp.stack(sh.emission, -1)
 
     prep = prepare(_grad_scene(GRAD_ALPHA, GRAD_RADIANCE), GRAD_CFG, dtype=jnp.float64)
@@ -362,7 +364,7 @@ BAD_INPUT = [
     ("rects", dict(strategy="single", techniques=("bsdf", "spherical")),
      r"'single' takes exactly one technique"),
     ("rects", dict(strategy="fan", spp=10), r"multiple of the batch size"),
-    ("rects", dict(strategy="optimal-trained", spp=4), r"must exceed the training passes"),
+    ("rects", dict(strategy="optimal-trained", spp=4), r"needs at least 5 passes"),
     ("rects", dict(spp=4, time_budget=1.0), r"spp or time_budget"),
 ]
 

@@ -464,8 +464,8 @@ def test_nan_inputs(key):
         direct = estimators.direct(problem.pdfs(x), f, problem.technique, problem.counts)
         return direct, problem.pdfs(jnp.nan), problem.f(jnp.nan)
 
-    (estimate, solution), pdfs_nan, f_nan = run(jnp.linspace(1.0, 9.0, 12).reshape(4, 3))
-    assert solution.status == solve.SolveStatus.FAILED and jnp.isnan(estimate)
+    (estimate, status), pdfs_nan, f_nan = run(jnp.linspace(1.0, 9.0, 12).reshape(4, 3))
+    assert status == solve.SolveStatus.FAILED and jnp.isnan(estimate)
     assert jnp.all(pdfs_nan == 0) and jnp.isnan(f_nan), "NaN x: zero densities, NaN integrand"
 
 

@@ -9,7 +9,7 @@ from .integrator import LIGHT_SELECTIONS, TECHNIQUES
 from .output import check_output_path, write_render
 from .render import RenderConfig, render
 from .scene import Scene
-from .strategies import STRATEGIES
+from ..estimators import STRATEGIES, make_strategy
 
 
 def load_any_scene(name: str) -> Scene:
@@ -46,6 +46,9 @@ def _techniques(text: str) -> tuple[str, ...]:
     return names
 
 
+STRATEGY_OPTIONS = ("beta", "cutoff", "ab", "update", "train", "batch", "ridge")
+
+
 def add_render_parser(subparsers) -> None:
     p = subparsers.add_parser("render", help="render a scene with an MIS strategy",
                               description="Direct illumination with selectable techniques "
@@ -61,15 +64,19 @@ def add_render_parser(subparsers) -> None:
                         help="render for this many wall-clock seconds instead")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--resolution", type=_resolution, help="WxH (default: the scene's film)")
-    p.add_argument("--beta", type=float, default=2.0, help="power-heuristic exponent")
-    p.add_argument("--cutoff", type=float, default=0.1, help="cutoff-heuristic threshold")
-    p.add_argument("--ab-heuristic", default="balance", choices=("balance", "power"),
-                   help="weights estimating A and b for the optimal strategies")
-    p.add_argument("--update", type=int, default=1, help="optimal-progressive update step U")
-    p.add_argument("--train-spp", type=int, default=4, dest="train_passes",
-                   help="optimal-trained: training passes (part of --spp)")
-    p.add_argument("--fan-batch", type=int, default=4, help="fan: passes per ridge batch")
-    p.add_argument("--ridge", type=float, default=1.0, help="fan: ridge weight lambda")
+    # strategy options (None: the strategy's default); each applies to the strategies that
+    # have the field named by `dest`
+    p.add_argument("--beta", type=float, help="power exponent (power; optimal with "
+                   "--ab-heuristic power); default 2")
+    p.add_argument("--cutoff", type=float, help="cutoff-heuristic threshold (default 0.1)")
+    p.add_argument("--ab-heuristic", dest="ab", choices=("balance", "power"),
+                   help="optimal: weights estimating A and b (default balance)")
+    p.add_argument("--update", type=int, help="optimal-progressive update step U (default 1)")
+    p.add_argument("--train-spp", type=int, dest="train",
+                   help="optimal-trained: training passes, part of --spp (default 4)")
+    p.add_argument("--fan-batch", type=int, dest="batch",
+                   help="fan: passes per ridge batch (default 4)")
+    p.add_argument("--ridge", type=float, help="fan: ridge weight lambda (default 1)")
     p.add_argument("--layers", action="store_true",
                    help="also write per-pixel alpha, weights and variance estimates")
     p.add_argument("--out", required=True, type=Path, help="output .exr, .npy or .png")
@@ -87,12 +94,11 @@ def run_render(args) -> int:
 
 def _render(args) -> int:
     check_output_path(args.out)
+    options = {k: getattr(args, k) for k in STRATEGY_OPTIONS if getattr(args, k) is not None}
     config = RenderConfig(
-        strategy=args.strategy, techniques=args.techniques, light_selection=args.light_selection,
-        spp=args.spp, time_budget=args.time_budget, seed=args.seed, resolution=args.resolution,
-        beta=args.beta, cutoff=args.cutoff, ab_heuristic=args.ab_heuristic, update=args.update,
-        train_passes=args.train_passes, fan_batch=args.fan_batch, ridge=args.ridge,
-        layers=args.layers)
+        strategy=make_strategy(args.strategy, **options), techniques=args.techniques,
+        light_selection=args.light_selection, spp=args.spp, time_budget=args.time_budget,
+        seed=args.seed, resolution=args.resolution, layers=args.layers)
     scene = load_any_scene(args.scene)
     result = render(scene, config, progress=not args.quiet)
     meta = io.run_metadata(seed=args.seed, config={"scene": args.scene, **result.stats["config"]})

@@ -25,6 +25,7 @@ import jax.numpy as jnp
 from jax import Array
 
 from ..geometry import surface_hit
+from ..weights import isolate_zero_samples
 from . import bsdf as B
 from . import lights as L
 from . import vec as V
@@ -232,7 +233,8 @@ def rays_of(sh: Shading, techniques: TechniqueSet, eps: float):
 
 class Evaluation(NamedTuple):
     """Samples of one pass: `f[k, s, c]`, `pdfs[k, s, i]` (technique `i`'s density at slot
-    `s`'s sample) and `bad[k]`, the samples with non-finite values (dropped: zero f and pdfs).
+    `s`'s sample; where `f = 0` only slot `s`'s own, see `weights.isolate_zero_samples`) and
+    `bad[k]`, the samples with non-finite values (dropped: zero f, failed samples).
 
     `evaluate` returns the components as tuples of `[K]` arrays and `stack_evaluation`
     assembles the arrays. Keep them in separate jitted calls: stacking inside the kernel lets
@@ -295,4 +297,6 @@ def stack_evaluation(parts) -> Evaluation:
     good = jnp.all(jnp.isfinite(f), axis=-1) & jnp.all(jnp.isfinite(pdfs), axis=-1)
     f = jnp.where(good[..., None], f, 0.0)
     pdfs = jnp.where(good[..., None], pdfs, 0.0)
+    # occluded, failed and dropped samples: only their own technique has density there
+    pdfs = isolate_zero_samples(pdfs, f, jnp.arange(pdfs.shape[1]))
     return Evaluation(f, pdfs, jnp.sum(~good, axis=-1))

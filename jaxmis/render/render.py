@@ -16,7 +16,9 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm import tqdm
 
+from ..estimators import Power, Single, Strategy, make_strategy
 from ..geometry import PerspectiveCamera, RayTracer, Spheres, merge
+from ..solve import SolveStatus
 from . import bsdf as B
 from . import lights as L
 from .integrator import (
@@ -31,17 +33,19 @@ from .integrator import (
     stack_evaluation,
 )
 from .scene import Scene
-from .strategies import Strategy
 
 MEMORY_FRACTION = 0.5  # of physical memory that buffers may take
 
 
 @dataclasses.dataclass(frozen=True)
 class RenderConfig:
-    """What to render and how. `spp=None` takes the scene's default; `time_budget` (seconds)
-    renders passes until the budget is spent (equal-time comparisons) instead."""
+    """What to render and how. `strategy` is any `jaxmis.estimators.Strategy` (e.g.
+    `Optimal()`, `OptimalProgressive(update=4)`). `spp=None` takes the scene's default;
+    `time_budget` (seconds) renders passes until the budget is spent (equal-time comparisons;
+    the final solve counts inside the budget) instead. A strategy name stands for that
+    strategy with its default parameters."""
 
-    strategy: str = "power"
+    strategy: Strategy | str = Power()
     techniques: tuple[str, ...] = ("bsdf", "spherical")
     light_selection: str = "uniform"
     spp: int | None = None
@@ -49,15 +53,13 @@ class RenderConfig:
     seed: int = 0
     resolution: tuple[int, int] | None = None  # (width, height)
     tile_pixels: int = 1 << 16
-    beta: float = 2.0
-    cutoff: float = 0.1
-    ab_heuristic: str = "balance"
-    update: int = 1
-    train_passes: int = 4
-    fan_batch: int = 4
-    ridge: float = 1.0
     layers: bool = False
     threads: int | None = None
+
+
+    def __post_init__(self):
+        if isinstance(self.strategy, str):
+            object.__setattr__(self, "strategy", make_strategy(self.strategy))
 
 
 class RenderResult(NamedTuple):
@@ -143,14 +145,22 @@ def prepare(scene: Scene, config: RenderConfig, dtype=jnp.float32) -> PreparedSc
     return PreparedScene(tracer, arrays, camera, techniques)
 
 
-def _check_memory(pixels: int, techniques: int, layers: bool) -> None:
-    per_pixel = 4 * (3 + (3 + techniques * (techniques + 4) * 3 if layers else 0))
+def _check_memory(pixels: int, strategy: Strategy, counts, layers: bool, dtype) -> None:
+    """Refuse a film whose per-pixel buffers (strategy state, image, emission and, with
+    `layers`, the finalized layers) would not fit in `MEMORY_FRACTION` of the memory."""
+    def size(tree):
+        return sum(leaf.size * leaf.dtype.itemsize for leaf in jax.tree.leaves(tree))
+
+    state = jax.eval_shape(lambda: strategy.init(counts, (1,), 3, dtype))
+    per_pixel = size(state) + 4 * 3 + 8 * 3
+    if layers:
+        per_pixel += size(jax.eval_shape(lambda s: strategy.finalize(counts, s).layers, state))
     need = pixels * per_pixel
     total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
     if need > MEMORY_FRACTION * total:
-        raise ValueError(f"resolution: the image buffers would need {need / 2**30:.1f} GiB, "
-                         f"more than {MEMORY_FRACTION:.0%} of this machine's "
-                         f"{total / 2**30:.1f} GiB")
+        raise ValueError(f"resolution: the {strategy.name} strategy's per-pixel buffers would "
+                         f"need {need / 2**30:.1f} GiB, more than {MEMORY_FRACTION:.0%} of this "
+                         f"machine's {total / 2**30:.1f} GiB")
 
 
 @functools.partial(jax.jit, static_argnames=("techniques", "eps"))
@@ -213,61 +223,76 @@ def trace_pass(p: PreparedScene, arrays: SceneArrays, pixels, key, timing: dict)
     return sh, ev, (prim, hit_prim, visible)
 
 
-def strategy_of(config: RenderConfig, num_techniques: int, technique_names) -> Strategy:
-    if config.strategy == "single" and len(set(technique_names)) != 1:
+def check_strategy(strategy: Strategy, technique_names) -> None:
+    """Raise unless `strategy` suits the technique set."""
+    if not isinstance(strategy, Strategy):
+        raise ValueError(f"strategy: expected a jaxmis.estimators.Strategy, got {strategy!r}")
+    if isinstance(strategy, Single) and len(set(technique_names)) != 1:
         raise ValueError(f"strategy 'single' takes exactly one technique, got "
                          f"{sorted(set(technique_names))}")
-    return Strategy(config.strategy, num_techniques, beta=config.beta, cutoff=config.cutoff,
-                    ab_heuristic=config.ab_heuristic, update=config.update,
-                    train_passes=config.train_passes, fan_batch=config.fan_batch,
-                    ridge=config.ridge)
+
+
+def _status_counts(status: np.ndarray) -> dict:
+    return {s.name: int(np.sum(status == s)) for s in SolveStatus}
 
 
 def render(scene: Scene, config: RenderConfig, *, progress: bool = True) -> RenderResult:
-    """Render `scene` with `config`; see `RenderConfig`."""
+    """Render `scene` with `config`; see `RenderConfig`.
+
+    Strategies that solve per-pixel systems report in `stats['solve_status']` how many
+    pixels' solves were OK, RANK_DEFICIENT (dependent techniques dropped: an exact
+    least-squares solution) or FAILED (the pixel falls back to the strategy's documented
+    fallback, and its `status` layer says so).
+    """
     if config.spp is not None and config.time_budget is not None:
         raise ValueError("give spp or time_budget, not both")
     if config.time_budget is not None and not config.time_budget > 0:
         raise ValueError(f"time budget must be positive, got {config.time_budget}")
     spp = config.spp if config.spp is not None else scene.sensor.spp
+    strategy = config.strategy
+    check_strategy(strategy, config.techniques)
+    if config.time_budget is None:
+        if spp < 1:
+            raise ValueError(f"spp must be positive, got {spp}")
+        strategy.check(spp)
     prepared = prepare(scene, config)
     tech = prepared.techniques
-    strategy = strategy_of(config, len(tech), config.techniques)
-    if config.time_budget is None:
-        strategy.check_passes(spp)
+    counts = (1,) * len(tech)
     cam = prepared.camera
     pixels_total = cam.num_pixels
-    _check_memory(pixels_total, len(tech), config.layers)
+    dtype = prepared.arrays.radii.dtype
+    _check_memory(pixels_total, strategy, counts, config.layers, dtype)
     tile = min(config.tile_pixels, pixels_total)
     n_tiles = -(-pixels_total // tile)
-    dtype = prepared.arrays.radii.dtype
-    states = [strategy.init(tile, dtype) for _ in range(n_tiles)]
+    states = [strategy.init(counts, (tile,), 3, dtype) for _ in range(n_tiles)]
     emission = np.zeros((n_tiles * tile, 3), np.float64)
     bad = 0
     timing = {"embree": 0.0, "jax": 0.0, "strategy": 0.0}
     base = jax.random.key(config.seed)
     # Compile every kernel on a discarded pass first, so timings and time budgets measure
-    # rendering only.
+    # rendering only; time a finalize of every tile, which the time budget must leave room for.
     compile_start = time.perf_counter()
     warm = {k: 0.0 for k in timing}
     pixels0 = jnp.asarray(np.minimum(np.arange(tile), pixels_total - 1), jnp.int32)
     warm_key = jax.random.fold_in(base, 2**32 - 1)
     _, ev, _ = trace_pass(prepared, prepared.arrays, pixels0, warm_key, warm)
-    warm_state = strategy.add_pass(states[0], ev.pdfs, ev.f, 0)
-    warm_passes = 2 * strategy.fan_batch * strategy.train_passes  # valid for every strategy
-    jax.block_until_ready(strategy.finalize(warm_state, warm_passes))
+    warm_state = strategy.add(counts, states[0], ev.pdfs, ev.f)
+    jax.block_until_ready(strategy.finalize(counts, warm_state))
     compile_seconds = time.perf_counter() - compile_start
-    granule = strategy.fan_batch if strategy.name == "fan" else 1
+    s0 = time.perf_counter()
+    jax.block_until_ready(strategy.finalize(counts, warm_state))
+    finalize_seconds = (time.perf_counter() - s0) * n_tiles
     start = time.perf_counter()
     passes = 0
+    least = max(strategy.min_iterations, 2)
     bar = tqdm(total=None if config.time_budget else spp, unit="pass", disable=not progress,
                desc=f"{scene.name} {strategy.name}")
     while True:
         if config.time_budget is None:
             if passes >= spp:
                 break
-        elif (time.perf_counter() - start >= config.time_budget and passes % granule == 0
-              and passes > (strategy.train_passes if strategy.name == "optimal-trained" else 1)):
+        elif (passes >= least and passes % strategy.granule == 0
+              and time.perf_counter() - start + finalize_seconds >= config.time_budget):
             break
         key = jax.random.fold_in(base, passes)
         for t in range(n_tiles):
@@ -275,7 +300,7 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True) -> Rend
             sh, ev, _ = trace_pass(prepared, prepared.arrays, jnp.asarray(pixels, jnp.int32),
                                    jax.random.fold_in(key, t), timing)
             s0 = time.perf_counter()
-            states[t] = strategy.add_pass(states[t], ev.pdfs, ev.f, passes)
+            states[t] = strategy.add(counts, states[t], ev.pdfs, ev.f)
             jax.block_until_ready(states[t])
             timing["strategy"] += time.perf_counter() - s0
             emission[t * tile:(t + 1) * tile] += np.stack(sh.emission, -1)
@@ -288,16 +313,17 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True) -> Rend
     s0 = time.perf_counter()
     images, layer_parts = [], []
     for state in states:
-        img, layers = strategy.finalize(state, passes)
-        images.append(np.asarray(img))
-        layer_parts.append({k: np.asarray(v) for k, v in layers.items()} if config.layers else {})
+        est = strategy.finalize(counts, state)
+        images.append(np.asarray(est.value))
+        layer_parts.append({k: np.asarray(v) for k, v in est.layers.items()})
     timing["strategy"] += time.perf_counter() - s0
     wall = time.perf_counter() - start
     image = (np.concatenate(images)[:pixels_total] + emission[:pixels_total] / passes)
     image = image.reshape(cam.height, cam.width, 3).astype(np.float32)
-    layers = {k: np.concatenate([lp[k] for lp in layer_parts])[:pixels_total].reshape(
-        (cam.height, cam.width) + layer_parts[0][k].shape[1:]).astype(np.float32)
-        for k in (layer_parts[0] if config.layers else {})}
+    all_layers = {k: np.concatenate([lp[k] for lp in layer_parts])[:pixels_total]
+                  for k in layer_parts[0]}
+    layers = {k: v.reshape((cam.height, cam.width) + v.shape[1:]).astype(np.float32)
+              for k, v in all_layers.items()} if config.layers else {}
     stats = {
         "scene": scene.name, "source": scene.source, "strategy": strategy.name,
         "techniques": list(config.techniques), "technique_slots": list(tech.labels),
@@ -306,10 +332,19 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True) -> Rend
         "samples_per_second": passes * pixels_total / wall,
         "phase_seconds": timing, "compile_seconds": compile_seconds,
         "nonfinite_samples": bad,
-        "config": dataclasses.asdict(config),
+        "config": dataclasses.asdict(config) | {"strategy": {
+            "name": strategy.name, **dataclasses.asdict(strategy)}},
     }
+    warnings = []
     if bad:
-        stats["warning"] = f"{bad} samples had non-finite values and were dropped"
+        warnings.append(f"{bad} samples had non-finite values and were dropped")
+    if "status" in all_layers:
+        stats["solve_status"] = _status_counts(all_layers["status"])
+        failed = stats["solve_status"]["FAILED"]
+        if failed:
+            warnings.append(f"{failed} pixels' alpha solves failed (balance fallback)")
+    if warnings:
+        stats["warning"] = "; ".join(warnings)
     return RenderResult(image, layers, stats)
 
 
@@ -328,7 +363,7 @@ def fixed_intersection_estimate(prepared: PreparedScene, pixels, key, *, beta: f
     timing = {"embree": 0.0, "jax": 0.0}
     _, _, (prim, hit_prim, visible) = trace_pass(prepared, prepared.arrays, pixels, key, timing)
     k_cam, k_shade = jax.random.split(key)
-    strategy = Strategy("power", len(tech), beta=beta)
+    strategy, counts = Power(beta), (1,) * len(tech)
 
     def estimate(arrays: SceneArrays):
         jitter = jax.random.uniform(k_cam, (pixels.shape[0], 2), arrays.radii.dtype)
@@ -337,7 +372,8 @@ def fixed_intersection_estimate(prepared: PreparedScene, pixels, key, *, beta: f
                                 eps=eps)
         ev = stack_evaluation(evaluate(arrays, tech, sh, jnp.asarray(hit_prim),
                                        jnp.asarray(visible), eps))
-        state = strategy.add_pass(strategy.init(pixels.shape[0], o.dtype), ev.pdfs, ev.f, 0)
+        state = strategy.add(counts, strategy.init(counts, (pixels.shape[0],), 3, o.dtype),
+                             ev.pdfs, ev.f)
         return state["sum"] + jnp.stack(sh.emission, -1)
 
     return estimate
