@@ -121,10 +121,24 @@ def _second_moment(counts: Counts, pdfs, f):
     return jnp.einsum("...s,...sc->...c", g, f**2)
 
 
-def _solve_or(A, b, previous):
-    """$\\alpha$ solving `A alpha = b`, or `previous` where the solve failed."""
-    sol = solve_alpha(A, b)
+def _fresh_alpha(counts: Counts, state: dict, previous, shrink: float):
+    r"""$\alpha$ for samples not yet drawn, from the system accumulated in `state`, or
+    `previous` where the solve fails.
+
+    Any $\alpha$ independent of the new samples keeps the estimator unbiased; its excess
+    variance is $(\alpha - \alpha^*)^T A (\alpha - \alpha^*)$, which the noise of $\hat A$
+    along its small eigenvalues blows up when few samples (or nearly dependent techniques)
+    determine it. So solve with a Tikhonov weight `shrink` $\cdot N / m$ relative to the
+    diagonal ($m$ samples accumulated), which shrinks ill-determined directions toward
+    $\alpha = 0$ (the balance heuristic) and vanishes as $m$ grows.
+    """
+    samples = jnp.maximum(state["n"], 1) * sum(counts)
+    sol = solve_alpha(state["A"], state["b"], ridge=shrink * len(counts) / samples)
     return jnp.where((sol.status == SolveStatus.FAILED)[..., None, None], previous, sol.alpha)
+
+
+#: default Tikhonov weight of the alpha solved for fresh samples (see `_fresh_alpha`)
+SHRINK = 4.0
 
 
 def _add_estimate(state: dict, estimate) -> dict:
@@ -387,9 +401,11 @@ class OptimalProgressive(Strategy):
 
     name: ClassVar[str] = "optimal-progressive"
     update: int = 1
+    shrink: float = SHRINK
 
     def __post_init__(self):
         _positive_int("update", self.update)
+        _finite("shrink", self.shrink, low=0.0, low_inclusive=True)
 
     def init(self, counts, batch, channels, dtype):
         return (self._base_state(counts, batch, channels, dtype)
@@ -401,9 +417,9 @@ class OptimalProgressive(Strategy):
         state = _add_estimate(state, _cv_estimate(counts, pdfs, f, state["alpha"]))
         A, b = _system(counts, pdfs, f)
         state = state | {"n": state["n"] + 1, "A": state["A"] + A, "b": state["b"] + b}
-        alpha = jax.lax.cond(state["n"] % self.update == 0, _solve_or,
-                             lambda A, b, previous: previous, state["A"], state["b"],
-                             state["alpha"])
+        alpha = jax.lax.cond(state["n"] % self.update == 0,
+                             lambda s: _fresh_alpha(counts, s, s["alpha"], self.shrink),
+                             lambda s: s["alpha"], state)
         return state | {"alpha": alpha}
 
     @functools.partial(jax.jit, static_argnums=(0, 1))
@@ -420,9 +436,11 @@ class OptimalTrained(Strategy):
 
     name: ClassVar[str] = "optimal-trained"
     train: int = 4
+    shrink: float = SHRINK
 
     def __post_init__(self):
         _positive_int("train", self.train)
+        _finite("shrink", self.shrink, low=0.0, low_inclusive=True)
 
     @property
     def min_iterations(self) -> int:
@@ -438,9 +456,10 @@ class OptimalTrained(Strategy):
         def training(state):
             A, b = _system(counts, pdfs, f)
             state = state | {"A": state["A"] + A, "b": state["b"] + b}
-            alpha = jax.lax.cond(state["n"] + 1 == self.train, _solve_or,
-                                 lambda A, b, previous: previous, state["A"], state["b"],
-                                 state["alpha"])
+            alpha = jax.lax.cond(state["n"] + 1 == self.train,
+                                 lambda s: _fresh_alpha(counts, s | {"n": s["n"] + 1},
+                                                        s["alpha"], self.shrink),
+                                 lambda s: s["alpha"], state)
             return state | {"alpha": alpha}
 
         def estimating(state):
@@ -555,16 +574,20 @@ def run(
     channel = f.ndim == pdfs.ndim
     if not channel:
         f = f[..., None]
-    iterations = pdfs.shape[-3]
-    strategy.check(iterations)
-    state = strategy.init(counts, pdfs.shape[:-3], f.shape[-1], pdfs.dtype)
-    state, _ = jax.lax.scan(lambda s, x: (strategy.add(counts, s, *x), None), state,
-                            (jnp.moveaxis(pdfs, -3, 0), jnp.moveaxis(f, -3, 0)))
-    est = strategy.finalize(counts, state)
+    strategy.check(pdfs.shape[-3])
+    est = _fold(strategy, pdfs, f, counts)
     if channel:
         return est
     squeeze = {k: (v[..., 0] if k in ("variance", "alpha") else v) for k, v in est.layers.items()}
     return Estimate(est.value[..., 0], squeeze)
+
+
+@functools.partial(jax.jit, static_argnums=(0, 3))
+def _fold(strategy: Strategy, pdfs, f, counts: Counts) -> Estimate:
+    state = strategy.init(counts, pdfs.shape[:-3], f.shape[-1], pdfs.dtype)
+    state, _ = jax.lax.scan(lambda s, x: (strategy.add(counts, s, *x), None), state,
+                            (jnp.moveaxis(pdfs, -3, 0), jnp.moveaxis(f, -3, 0)))
+    return strategy.finalize(counts, state)
 
 
 def heuristic(

@@ -81,6 +81,7 @@ def solve_alpha(
     b: Float[ArrayLike, "..."],
     *,
     rtol: float | None = None,
+    ridge: float | ArrayLike = 0.0,
 ) -> AlphaSolution:
     r"""Solve the symmetric positive semidefinite systems $A\alpha = b$, batched.
 
@@ -95,6 +96,9 @@ def solve_alpha(
     - `A`: `[..., N, N]`, symmetric PSD.
     - `b`: `[..., N]` or `[..., N, C]` (channels share $A$).
     - `rtol`: pivot tolerance; `default_rtol(dtype)` if None.
+    - `ridge`: Tikhonov weight relative to the diagonal, solving $(A + \lambda\,
+      \mathrm{diag}(A))\alpha = b$ (scalar or per system): shrinks $\alpha$ along
+      ill-determined directions of a sample-estimated $A$. 0: the exact solve.
 
     **Returns:** `AlphaSolution(alpha, status, rank)`; `status` per system (`SolveStatus`).
     """
@@ -120,7 +124,9 @@ def solve_alpha(
     )
     pos = [d > 0 for d in diag]
     scale = [jnp.where(p, jax.lax.rsqrt(jnp.where(p, d, 1.0)), 0.0) for p, d in zip(pos, diag)]
-    m = [[entry(i, k) * scale[i] * scale[k] for k in range(n)] for i in range(n)]
+    ridge = jnp.asarray(ridge, A.dtype)[..., None]  # against the channels
+    m = [[entry(i, k) * scale[i] * scale[k] + (ridge * pos[i] if i == k else 0.0)
+          for k in range(n)] for i in range(n)]
 
     lower = [[None] * n for _ in range(n)]
     keep = []

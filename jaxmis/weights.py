@@ -57,13 +57,23 @@ def cutoff(
     return _normalize(jnp.where(q >= c * q_max, q, 0.0))
 
 
+#: relative tolerance within which densities count as equal in `maximum`
+MAXIMUM_TIE = 1e-4
+
+
 def maximum(
     pdfs: Float[ArrayLike, "... techniques"], counts: Float[ArrayLike, " techniques"]
 ) -> Float[Array, "... techniques"]:
-    r"""Maximum heuristic: all weight on the technique with the largest $q_i$ (ties split)."""
+    r"""Maximum heuristic: all weight on the technique with the largest $q_i$, ties split.
+
+    $q_i$ within a relative `MAXIMUM_TIE` of the maximum count as tied: a renderer computes
+    each technique's density along a different path, so mathematically equal densities (area
+    and parallel sampling of a light parallel to the surface) differ by rounding, and each
+    technique would otherwise claim the weight at its own samples (measured +4.5% bias).
+    """
     q = jnp.asarray(counts) * jnp.asarray(pdfs)
     q_max = jnp.max(q, axis=-1, keepdims=True)
-    return _normalize(jnp.where((q == q_max) & (q > 0), 1.0, 0.0))
+    return _normalize(jnp.where((q >= q_max * (1 - MAXIMUM_TIE)) & (q > 0), 1.0, 0.0))
 
 
 def best_technique(

@@ -1,0 +1,171 @@
+"""Every strategy on the scenes that break optimal MIS (tests/hard_scenes.py), against
+independent references: occlusion with penumbrae, a light behind a light, a sphere light
+sinking below the horizon (failing area samples), a low-roughness conductor.
+
+Each scene is rendered once through `render()` with every applicable technique; a recording
+strategy captures the per-pass samples the driver hands over, so every strategy and every
+technique subset is then evaluated on the same samples by the batch fold
+(`jaxmis.estimators.run`). `test_render_is_the_fold_of_its_samples` checks that this is what
+`render()` itself computes, and `test_streaming_equals_fold` that the per-pass updates and
+the fold agree to 1e-12.
+
+Bounds (fixed seeds): P = 1024 pixels replicate (nearly) the same integral; with each
+pixel's variance layer v_k, the image-mean error has standard error se = sqrt(sum v_k) / P.
+- Unbiased strategies: |mean error| < 4 se.
+- `optimal` (direct) and `optimal-indep` are only consistent (O(1/T) bias): at 256 spp
+  |mean error| < 4 se + 0.3% (direct) or + 1.2% (independent A/b: E[inverse(A_hat)] is not
+  inverse(A), and to first order it is the balance estimate plus the noise of A_hat).
+- Variance layer: the pixels' empirical variance over the mean variance layer in [0.8, 1.25]
+  (with 1024 replicates the sample variance has a relative standard error ~4-8%).
+- Fan et al. is biased by design (see test_render.py); only its variance layer is checked.
+"""
+
+import dataclasses
+import functools
+
+import hard_scenes as HS
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxmis import estimators as E
+from jaxmis.render.render import RenderConfig, render
+
+SIZE, SPP, SEED = HS.WIDTH, 256, 7
+K_SIGMA = 4.0
+CONSISTENT_SLACK = {"optimal": 0.003, "optimal-indep": 0.012}
+TECHNIQUE_SETS = {
+    "rect": [("bsdf", "area"), ("bsdf", "spherical"), ("bsdf", "spherical", "parallel"),
+             ("area", "spherical", "parallel"), ("bsdf", "area", "spherical", "parallel")],
+    "sphere": [("bsdf", "area"), ("bsdf", "spherical"), ("area", "spherical"),
+               ("bsdf", "area", "spherical")],
+}
+MULTI = [name for name in E.STRATEGIES if name != "single"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Recording(E.Strategy):
+    """Wraps a strategy and keeps the samples `render()` hands it, pass by pass."""
+
+    name = "recording"
+    inner: E.Strategy = E.Balance()
+    passes: list = dataclasses.field(default_factory=list, compare=False)
+
+    def init(self, counts, batch, channels, dtype):
+        return self.inner.init(counts, batch, channels, dtype)
+
+    def add(self, counts, state, pdfs, f):
+        self.passes.append((np.asarray(pdfs, np.float64), np.asarray(f, np.float64)))
+        return self.inner.add(counts, state, pdfs, f)
+
+    def finalize(self, counts, state):
+        return self.inner.finalize(counts, state)
+
+
+@functools.cache
+def recorded(scene: str):
+    """(render result, pdfs [P, T, S, N], f [P, T, S, 3], reference [P]) of `scene`."""
+    rec = Recording()
+    cfg = RenderConfig(strategy=rec, techniques=HS.TECHNIQUES[scene], spp=SPP, seed=SEED,
+                       resolution=(SIZE, SIZE), layers=True)
+    result = render(HS.SCENES[scene](), cfg, progress=False)
+    assert result.stats["nonfinite_samples"] == 0
+    passes = rec.passes[-SPP:]  # before them: the discarded warm-up pass
+    pdfs = np.stack([p for p, _ in passes], 1)
+    f = np.stack([f for _, f in passes], 1)
+    reference = HS.reference_image(scene)
+    return result, pdfs, f, reference
+
+
+def evaluate(scene: str, techniques: tuple, strategy: E.Strategy):
+    """(image [P], variance layer [P], reference [P]) of `strategy` on the recorded samples
+    of `techniques` (a subset of the scene's)."""
+    _, pdfs, f, reference = recorded(scene)
+    idx = [HS.TECHNIQUES[scene].index(t) for t in techniques]
+    est = E.run(strategy, jnp.asarray(pdfs[:, :, idx][..., idx]), jnp.asarray(f[:, :, idx]),
+                (1,) * len(idx))
+    return np.asarray(est.value)[:, 0], np.asarray(est.layers["variance"])[:, 0], reference
+
+
+def _cases():
+    for scene in HS.SCENES:
+        kind = "sphere" if scene == "sphere_horizon" else "rect"
+        for techniques in TECHNIQUE_SETS[kind]:
+            for name in MULTI:
+                yield pytest.param(scene, techniques, name,
+                                   id=f"{scene}-{'+'.join(techniques)}-{name}")
+        for technique in HS.TECHNIQUES[scene]:
+            yield pytest.param(scene, (technique,), "single", id=f"{scene}-{technique}-single")
+
+
+@pytest.mark.parametrize("scene, techniques, name", list(_cases()))
+def test_strategy_matches_reference(scene, techniques, name):
+    image, variance, reference = evaluate(scene, techniques, E.make_strategy(name))
+    assert np.all(np.isfinite(image)) and np.all(np.isfinite(variance))
+    d = image - reference
+    se = np.sqrt(variance.sum()) / d.size
+    ratio = d.var(ddof=1) / variance.mean()
+    label = f"{scene} {name} {'+'.join(techniques)}"
+    assert 0.8 < ratio < 1.25, f"{label}: empirical variance / variance layer = {ratio:.3f}"
+    if name == "fan":
+        return
+    bound = K_SIGMA * se + CONSISTENT_SLACK.get(name, 0.0) * reference.mean()
+    assert abs(d.mean()) < bound, (
+        f"{label}: image mean {image.mean():.5f} vs reference {reference.mean():.5f}: "
+        f"error {d.mean():+.2e} ({d.mean() / reference.mean():+.3%}), bound {bound:.2e} "
+        f"(se {se:.2e})")
+
+
+def test_render_is_the_fold_of_its_samples():
+    """The image `render()` wrote is the fold of the samples it handed the strategy (the
+    plane sees no emitter directly, so the image is the strategy's value alone)."""
+    result, pdfs, f, _ = recorded("occluded")
+    est = E.run(E.Balance(), jnp.asarray(pdfs), jnp.asarray(f), (1,) * pdfs.shape[-1])
+    np.testing.assert_allclose(result.image.reshape(-1, 3), np.asarray(est.value),
+                               rtol=2e-6, atol=1e-7)
+
+
+@pytest.mark.parametrize("name", list(E.STRATEGIES))
+def test_streaming_equals_fold(name):
+    """Per-pass `add` calls (as the renderer makes them) and the batch fold (`run`, a
+    `lax.scan`) give the same estimate and layers on identical samples, to 1e-12."""
+    _, pdfs, f, _ = recorded("stacked")
+    idx = [0] if name == "single" else [0, 2, 3]
+    p, v = pdfs[:64, :16][:, :, idx][..., idx], f[:64, :16][:, :, idx]
+    strategy, counts = E.make_strategy(name), (1,) * len(idx)
+    state = strategy.init(counts, (p.shape[0],), 3, jnp.float64)
+    for t in range(p.shape[1]):
+        state = strategy.add(counts, state, jnp.asarray(p[:, t]), jnp.asarray(v[:, t]))
+    streamed = strategy.finalize(counts, state)
+    folded = E.run(strategy, jnp.asarray(p), jnp.asarray(v), counts)
+    np.testing.assert_allclose(streamed.value, folded.value, rtol=1e-12, atol=1e-14)
+    for key, layer in streamed.layers.items():
+        np.testing.assert_allclose(layer, folded.layers[key], rtol=1e-12, atol=1e-14,
+                                   err_msg=key)
+
+
+def test_occluded_light_samples_keep_only_their_own_density():
+    """The recorded densities: an occluded (f = 0) sample has only its own technique's
+    density; a visible one has every technique's (the light is seen by all of them)."""
+    _, pdfs, f, _ = recorded("occluded")
+    zero = np.all(f == 0, axis=-1)  # [P, T, S]
+    assert zero[..., 1:].mean() > 0.2, "the board should hide a good part of the light"
+    for s in range(pdfs.shape[2]):
+        at = pdfs[:, :, s][zero[:, :, s]]
+        assert np.all(at[:, s] > 0) and np.all(np.delete(at, s, axis=-1) == 0)
+        seen = pdfs[:, :, s][~zero[:, :, s]]
+        assert np.all(seen > 0), f"slot {s}: a visible sample lacks some technique's density"
+
+
+def test_solve_status_is_reported():
+    """Sidecar counts of the per-pixel solves; identical techniques (area and parallel of a
+    light parallel to the plane) make the systems rank-deficient, which is counted and solved
+    exactly, not failed."""
+    cfg = RenderConfig(strategy="optimal", techniques=("area", "parallel"), spp=8, seed=1,
+                       resolution=(8, 8), layers=True)
+    unoccluded = HS._scene("plain", HS._light(*HS.OCCLUDED_LIGHT))
+    stats = render(unoccluded, cfg, progress=False).stats
+    counts = stats["solve_status"]
+    assert sum(counts.values()) == 64 and counts["FAILED"] == 0, counts
+    assert counts["RANK_DEFICIENT"] > 32, counts
