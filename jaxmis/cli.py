@@ -1,13 +1,87 @@
 """The `jaxmis` command line. Each subcommand is one `_add_<name>(subparsers)` function that
-registers its parser and sets `run=<function(args) -> exit status>`; list it in `COMMANDS`."""
+registers its parser and sets `run=<function(args) -> exit status>`; list it in `COMMANDS`.
+
+Bad input ends a command before any work with one line on stderr and exit status 2; SIGINT and
+SIGTERM end it with one line and status 130 / 143, leaving no partial or temporary files (every
+result is written atomically, `jaxmis.io`).
+"""
 
 import argparse
+import contextlib
 import json
+import math
+import os
+import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 COMMANDS = []
+MAX_INT = 2**31 - 1  # counts (passes, repetitions, ...) stay within int32 in jitted code
+MAX_SEED = 2**63 - 1  # `jax.random.key` takes a signed 64-bit seed
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM arrived; `signum` says which."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+class _Parser(argparse.ArgumentParser):
+    """An `ArgumentParser` whose errors are one line (no usage block)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: {message}\n")
+
+
+def integer(low: int, high: int = MAX_INT):
+    """An argparse type: an integer in [low, high]."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = None
+        if value is None or not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"expected an integer in [{low}, {high}], "
+                                             f"got {text!r}")
+        return value
+
+    return parse
+
+
+def real(low: float, high: float = math.inf, *, low_open: bool = False):
+    """An argparse type: a finite number in [low, high] (`low_open`: in (low, high])."""
+    if high == math.inf:
+        expected = f"a finite number {'>' if low_open else '>='} {low:g}"
+    else:
+        expected = f"a number in {'(' if low_open else '['}{low:g}, {high:g}]"
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if not (math.isfinite(value) and (low < value if low_open else low <= value)
+                and value <= high):
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
+        return value
+
+    return parse
+
+
+def output_file(text: str) -> Path:
+    """An argparse type: a file that can be written (its folder is created if needed)."""
+    path = Path(text)
+    if not text or path.is_dir():
+        raise argparse.ArgumentTypeError(f"expected a file name, got the folder {text!r}")
+    folder = next(p for p in path.absolute().parents if p.exists())
+    if not folder.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
+        raise argparse.ArgumentTypeError(f"cannot write {text!r}: {folder} is not a writable "
+                                         "folder")
+    return path
 
 
 def _command(add):
@@ -24,14 +98,18 @@ def _add_toy(subparsers) -> None:
         "weights, and empirical variances of every estimator, for a 1D problem (JSON).",
     )
     parser.add_argument("problem", type=Path, help="problem description (JSON)")
-    parser.add_argument("--power-beta", type=float, default=2.0, help="power heuristic exponent")
-    parser.add_argument("--cutoff", type=float, default=0.1, help="cutoff heuristic threshold c")
-    parser.add_argument("--json", type=Path, help="write the results here (atomically)")
-    parser.add_argument("--seed", type=int, default=0, help="random seed")
-    parser.add_argument("--repetitions", type=int, default=10000, help="independent runs")
-    parser.add_argument("--iterations", type=int, default=32, help="sample sets per run")
-    parser.add_argument("--update", type=int, default=1, help="progressive update step U")
-    parser.add_argument("--ridge", type=float, default=1.0, help="Fan et al.'s lambda")
+    parser.add_argument("--power-beta", type=real(0, low_open=True), default=2.0,
+                        help="power heuristic exponent")
+    parser.add_argument("--cutoff", type=real(0, 1, low_open=True), default=0.1,
+                        help="cutoff heuristic threshold c")
+    parser.add_argument("--json", type=output_file, help="write the results here (atomically)")
+    parser.add_argument("--seed", type=integer(0, MAX_SEED), default=0, help="random seed")
+    # sample variances need 2 repetitions; independent A/b and trained need 2 iterations
+    parser.add_argument("--repetitions", type=integer(2), default=10000,
+                        help="independent runs")
+    parser.add_argument("--iterations", type=integer(2), default=32, help="sample sets per run")
+    parser.add_argument("--update", type=integer(1), default=1, help="progressive update step U")
+    parser.add_argument("--ridge", type=real(0), default=1.0, help="Fan et al.'s lambda")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     parser.set_defaults(run=_run_toy)
 
@@ -44,8 +122,15 @@ def _run_toy(args: argparse.Namespace) -> int:
     from . import io, toy
 
     try:
-        data = json.loads(args.problem.read_text())
+        data = json.loads(args.problem.read_text(encoding="utf-8"))
         toy.parse_problem(data)
+    except UnicodeDecodeError as error:
+        print(f"jaxmis toy: {args.problem}: not UTF-8 text ({error.reason} at byte "
+              f"{error.start})", file=sys.stderr)
+        return 2
+    except RecursionError:
+        print(f"jaxmis toy: {args.problem}: nested too deeply", file=sys.stderr)
+        return 2
     except (OSError, json.JSONDecodeError, toy.ProblemError) as error:
         print(f"jaxmis toy: {args.problem}: {error}", file=sys.stderr)
         return 2
@@ -93,7 +178,7 @@ def _add_render(subparsers) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """The parser with every subcommand in `COMMANDS`."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="jaxmis", description="Optimal multiple importance sampling: 1D studies (toy) and "
         "a direct-illumination renderer with every MIS strategy (render).")
     subparsers = parser.add_subparsers(dest="command", required=True)
@@ -102,9 +187,41 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+@contextlib.contextmanager
+def _interruptible():
+    """SIGTERM raises `Interrupted` as SIGINT raises `KeyboardInterrupt` (main thread only)."""
+
+    def handler(signum, frame):
+        raise Interrupted(signum)
+
+    try:
+        previous = signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread: leave signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run `jaxmis` with `argv` (default `sys.argv[1:]`); returns the exit status."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exit_:  # --help, or a one-line error (status 2)
+        return int(exit_.code or 0)
     args.argv = argv
-    return args.run(args)
+    try:
+        with _interruptible():
+            return args.run(args)
+    except KeyboardInterrupt as error:
+        signum = error.signum if isinstance(error, Interrupted) else signal.SIGINT
+        print(f"jaxmis {args.command}: interrupted ({signal.Signals(signum).name})",
+              file=sys.stderr)
+        return 128 + signum
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -36,19 +36,35 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
 
     **Returns:** a context manager yielding the temporary `Path`.
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
-    os.close(fd)
-    tmp = Path(tmp)
-    try:
+    with atomic_paths(path) as (tmp,):
         yield tmp
+
+
+@contextlib.contextmanager
+def atomic_paths(*paths: str | os.PathLike) -> Iterator[list[Path]]:
+    """`atomic_path` for several files written together (an image and its sidecars): each
+    is renamed into place only once the whole block has finished, so an error or an interrupt
+    leaves none of them half-written.
+
+    **Returns:** a context manager yielding the temporary `Path`s, in the order of `paths`.
+    """
+    tmps = []
+    try:
+        for path in map(Path, paths):
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.",
+                                       suffix=path.suffix)
+            os.close(fd)
+            tmps.append(Path(tmp))
+        yield tmps
         umask = os.umask(0)
         os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the usual permissions
-        os.replace(tmp, path)
+        for tmp, path in zip(tmps, paths):
+            os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the usual permissions
+            os.replace(tmp, path)
     finally:
-        tmp.unlink(missing_ok=True)
+        for tmp in tmps:
+            tmp.unlink(missing_ok=True)
 
 
 def write_bytes(path: str | os.PathLike, data: bytes) -> Path:
@@ -76,14 +92,18 @@ def _to_builtin(value: Any) -> Any:
     raise TypeError(f"{type(value).__name__} is not JSON serializable")
 
 
+def json_text(obj: Any, *, indent: int = 2) -> str:
+    """`obj` as JSON text (with a final newline), as `write_json` writes it."""
+    return json.dumps(obj, indent=indent, default=_to_builtin) + "\n"
+
+
 def write_json(path: str | os.PathLike, obj: Any, *, indent: int = 2) -> Path:
     """Write `obj` as JSON to `path` atomically. Returns the path.
 
     NumPy/JAX arrays and scalars are converted to lists and numbers. Non-finite floats are
     written as `NaN`/`Infinity` (Python's `json` reads them back; strict parsers do not).
     """
-    text = json.dumps(obj, indent=indent, default=_to_builtin)
-    return write_text(path, text + "\n")
+    return write_text(path, json_text(obj, indent=indent))
 
 
 def run_metadata(

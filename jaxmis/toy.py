@@ -36,6 +36,13 @@ EXACT = (*HEURISTICS, "optimal")
 PRACTICAL = ("direct", "power_ab", "independent", "trained", "progressive", "fan", "owen_zhou")
 METHODS = (*EXACT, *PRACTICAL)
 MIN_MASS = 1e-10  # smallest admissible probability of a truncated normal's domain
+# Scales that keep every quantity finite in float64 (the domain resolvable at its offset, no
+# density above ~1e109, F and the variances far from overflow).
+WIDTH_RANGE = (1e-100, 1e100)  # domain width b - a
+MIN_RELATIVE_WIDTH = 1e-9  # std or uniform width, relative to the domain width
+MAX_SCALE = 1e100  # bound on (sum_g |w_g| / std_g + |c|) * (b - a), i.e. on |F|
+MAX_COUNT = 10**6  # samples per technique and iteration
+MAX_DEPTH = 16  # nesting of mixtures
 _LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
 
 
@@ -163,11 +170,22 @@ def integral(problem: Problem) -> Float[Array, ""]:
 def _number(value, where, *, positive=False):
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ProblemError(f"{where}: expected a number, got {value!r}")
+    try:
+        value = float(value)
+    except OverflowError:  # an integer beyond float64
+        value = math.inf
     if not math.isfinite(value):
         raise ProblemError(f"{where}: must be finite, got {value!r}")
     if positive and value <= 0:
         raise ProblemError(f"{where}: must be positive, got {value!r}")
-    return float(value)
+    return value
+
+
+def _resolved(width, where, domain_width):
+    """Refuse a scale (std, uniform width) too small for the domain's quadrature."""
+    if width < MIN_RELATIVE_WIDTH * domain_width:
+        raise ProblemError(f"{where}: must be at least {MIN_RELATIVE_WIDTH:g} times the domain "
+                           f"width {domain_width:g}, got {width:g}")
 
 
 def _fields(obj, where, required, optional=()):
@@ -201,14 +219,17 @@ def _kind(obj, where, kinds):
     return obj["kind"]
 
 
-def _density(obj, where, domain) -> list[tuple[str, float, float, float]]:
+def _density(obj, where, domain, depth=0) -> list[tuple[str, float, float, float]]:
     """Flatten a density into weighted components `(kind, p1, p2, weight)`."""
     a, b = domain
+    if depth > MAX_DEPTH:
+        raise ProblemError(f"{where}: mixtures nested deeper than {MAX_DEPTH} levels")
     kind = _kind(obj, where, ("gaussian", "uniform", "mixture"))
     if kind == "gaussian":
         _fields(obj, where, ("kind", "mean", "std"))
         mean = _number(obj["mean"], f"{where}.mean")
         std = _number(obj["std"], f"{where}.std", positive=True)
+        _resolved(std, f"{where}.std", b - a)
         lo, hi = (a - mean) / std, (b - mean) / std
         if lo + hi > 0:  # reflect into the lower tail, as `_standard_bounds`
             lo, hi = -hi, -lo
@@ -222,6 +243,7 @@ def _density(obj, where, domain) -> list[tuple[str, float, float, float]]:
         high = _number(obj.get("high", b), f"{where}.high")
         if not a <= low < high <= b:
             raise ProblemError(f"{where}: need a <= low < high <= b, got [{low}, {high}]")
+        _resolved(high - low, f"{where}: high - low", b - a)
         return [("uniform", low, high, 1.0)]
     _fields(obj, where, ("kind", "components", "weights"))
     components = _list(obj["components"], f"{where}.components")
@@ -236,7 +258,8 @@ def _density(obj, where, domain) -> list[tuple[str, float, float, float]]:
         raise ProblemError(f"{where}.weights: must be >= 0 and sum to 1, got {weights} ({total:g})")
     flat = []
     for k, (component, weight) in enumerate(zip(components, weights)):
-        for kind, p1, p2, w in _density(component, f"{where}.components[{k}]", domain):
+        for kind, p1, p2, w in _density(component, f"{where}.components[{k}]", domain,
+                                        depth + 1):
             flat.append((kind, p1, p2, w * weight))
     return flat
 
@@ -272,6 +295,12 @@ def parse_problem(data: Mapping[str, Any]) -> Problem:
     a, b = (_number(v, f"domain[{k}]") for k, v in enumerate(domain))
     if not a < b:
         raise ProblemError(f"domain: need a < b, got [{a}, {b}]")
+    if not WIDTH_RANGE[0] <= b - a <= WIDTH_RANGE[1]:
+        raise ProblemError(f"domain: the width b - a must lie in [{WIDTH_RANGE[0]:g}, "
+                           f"{WIDTH_RANGE[1]:g}], got {b - a:g}")
+    if b - a < MIN_RELATIVE_WIDTH * max(abs(a), abs(b)):
+        raise ProblemError(f"domain: too narrow for its offset (width {b - a:g} at "
+                           f"{max(abs(a), abs(b)):g}); shift it towards 0")
 
     integrand = _fields(data["integrand"], "integrand", ("terms",))
     gaussians, constant = [], 0.0
@@ -286,10 +315,15 @@ def parse_problem(data: Mapping[str, Any]) -> Problem:
                     _number(term["weight"], f"{where}.weight"),
                 )
             )
+            _resolved(gaussians[-1][1], f"{where}.std", b - a)
         else:
             _fields(term, where, ("kind", "value"))
             constant += _number(term["value"], f"{where}.value")
 
+    peak = sum(abs(w) / (std * math.sqrt(2 * math.pi)) for _, std, w in gaussians)
+    if (peak + abs(constant)) * (b - a) > MAX_SCALE:
+        raise ProblemError(f"integrand: too large (max |f| times the domain width exceeds "
+                           f"{MAX_SCALE:g}); rescale it")
     names, densities = [], []
     for k, technique in enumerate(_list(data["techniques"], "techniques")):
         where = f"techniques[{k}]"
@@ -306,8 +340,9 @@ def parse_problem(data: Mapping[str, Any]) -> Problem:
             f"counts: expected {len(names)} entries (one per technique), got {len(counts)}"
         )
     for k, n in enumerate(counts):
-        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-            raise ProblemError(f"counts[{k}]: expected a positive integer, got {n!r}")
+        if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= MAX_COUNT:
+            raise ProblemError(f"counts[{k}]: expected a positive integer up to {MAX_COUNT}, "
+                               f"got {n!r}")
 
     def table(kind, pad):
         rows = [[c[1:] for c in d if c[0] == kind] for d in densities]

@@ -4,7 +4,10 @@ import argparse
 import sys
 from pathlib import Path
 
+from tqdm import tqdm
+
 from .. import io
+from ..cli import MAX_SEED, integer, output_file, real
 from .integrator import LIGHT_SELECTIONS, TECHNIQUES
 from .output import check_output_path, write_render
 from .render import RenderConfig, render
@@ -18,7 +21,7 @@ def load_any_scene(name: str) -> Scene:
 
     if name in BUILTIN_SCENES:
         return builtin_scene(name)
-    if name.endswith(".xml"):
+    if name.lower().endswith(".xml"):
         from ..mitsuba import load_scene
 
         return load_scene(name)
@@ -26,14 +29,25 @@ def load_any_scene(name: str) -> Scene:
                      "and not a .xml scene file")
 
 
+MAX_SIDE = 65536  # pixels per side of the image
+
+
 def _resolution(text: str) -> tuple[int, int]:
     try:
         width, height = (int(v) for v in text.lower().split("x"))
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected WxH, e.g. 256x256, got {text!r}") from None
-    if width < 1 or height < 1:
-        raise argparse.ArgumentTypeError(f"resolution must be positive, got {text!r}")
+    if not (1 <= width <= MAX_SIDE and 1 <= height <= MAX_SIDE):
+        raise argparse.ArgumentTypeError(f"expected WxH with sides in [1, {MAX_SIDE}], "
+                                         f"got {text!r}")
     return width, height
+
+
+def _output(text: str) -> Path:
+    try:
+        return check_output_path(output_file(text))
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
 
 
 def _techniques(text: str) -> tuple[str, ...]:
@@ -56,23 +70,27 @@ def add_render_parser(subparsers) -> None:
                    help=f"comma-separated, of {', '.join(TECHNIQUES)} (default bsdf,spherical)")
     p.add_argument("--light-selection", default="uniform", choices=LIGHT_SELECTIONS)
     budget = p.add_mutually_exclusive_group()
-    budget.add_argument("--spp", type=int, help="passes (samples per pixel; default: scene's)")
-    budget.add_argument("--time", type=float, dest="time_budget",
+    budget.add_argument("--spp", type=integer(1), help="passes (samples per pixel; default: "
+                        "scene's)")
+    budget.add_argument("--time", type=real(0, low_open=True), dest="time_budget",
                         help="render for this many wall-clock seconds instead")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=integer(0, MAX_SEED), default=0)
     p.add_argument("--resolution", type=_resolution, help="WxH (default: the scene's film)")
-    p.add_argument("--beta", type=float, default=2.0, help="power-heuristic exponent")
-    p.add_argument("--cutoff", type=float, default=0.1, help="cutoff-heuristic threshold")
+    p.add_argument("--beta", type=real(0, low_open=True), default=2.0,
+                   help="power-heuristic exponent")
+    p.add_argument("--cutoff", type=real(0, 1, low_open=True), default=0.1,
+                   help="cutoff-heuristic threshold")
     p.add_argument("--ab-heuristic", default="balance", choices=("balance", "power"),
                    help="weights estimating A and b for the optimal strategies")
-    p.add_argument("--update", type=int, default=1, help="optimal-progressive update step U")
-    p.add_argument("--train-spp", type=int, default=4, dest="train_passes",
+    p.add_argument("--update", type=integer(1), default=1,
+                   help="optimal-progressive update step U")
+    p.add_argument("--train-spp", type=integer(1), default=4, dest="train_passes",
                    help="optimal-trained: training passes (part of --spp)")
-    p.add_argument("--fan-batch", type=int, default=4, help="fan: passes per ridge batch")
-    p.add_argument("--ridge", type=float, default=1.0, help="fan: ridge weight lambda")
+    p.add_argument("--fan-batch", type=integer(1), default=4, help="fan: passes per ridge batch")
+    p.add_argument("--ridge", type=real(0), default=1.0, help="fan: ridge weight lambda")
     p.add_argument("--layers", action="store_true",
                    help="also write per-pixel alpha, weights and variance estimates")
-    p.add_argument("--out", required=True, type=Path, help="output .exr, .npy or .png")
+    p.add_argument("--out", required=True, type=_output, help="output .exr, .npy or .png")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=run_render)
 
@@ -83,10 +101,13 @@ def run_render(args) -> int:
     except (ValueError, OSError) as error:  # bad input: a clear message, no traceback
         print(f"jaxmis render: {error}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # SIGINT, SIGTERM: end the progress bar before the message
+        for bar in list(tqdm._instances):
+            bar.close()
+        raise
 
 
 def _render(args) -> int:
-    check_output_path(args.out)
     config = RenderConfig(
         strategy=args.strategy, techniques=args.techniques, light_selection=args.light_selection,
         spp=args.spp, time_budget=args.time_budget, seed=args.seed, resolution=args.resolution,

@@ -21,7 +21,7 @@ def check_output_path(path) -> Path:
     """Raise unless `path` has a supported image extension."""
     path = Path(path)
     if path.suffix.lower() not in IMAGE_FORMATS:
-        raise ValueError(f"--out {path}: expected one of {', '.join(IMAGE_FORMATS)}")
+        raise ValueError(f"{path}: unsupported image format (expected .exr, .npy or .png)")
     return path
 
 
@@ -55,23 +55,29 @@ def exr_channels(result: RenderResult, technique_labels) -> dict[str, np.ndarray
 def write_render(result: RenderResult, path, metadata: dict | None = None) -> Path:
     """Write `result` to `path` (by extension) and `path + '.json'` with its stats.
 
-    `.npy` and `.png` hold the image only; with layers, they go to `<path>.layers.npz`.
+    `.npy` and `.png` hold the image only; with layers, they go to `<path>.layers.npz`. The
+    files replace their destinations together, once all are written (`io.atomic_paths`).
     """
     path = check_output_path(path)
     suffix = path.suffix.lower()
-    with io.atomic_path(path) as tmp:
+    paths = [path, path.with_name(path.name + ".json")]
+    if result.layers and suffix != ".exr":
+        paths.append(path.with_name(path.name + ".layers.npz"))
+    text = io.json_text({**result.stats, **(metadata or {})})
+    with io.atomic_paths(*paths) as tmps:
         if suffix == ".exr":
             header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
             OpenEXR.File(header, exr_channels(result, result.stats["technique_slots"])).write(
-                str(tmp))
+                str(tmps[0]))
         elif suffix == ".npy":
-            np.save(tmp, result.image.astype(np.float32))
+            with open(tmps[0], "wb") as file:  # np.save(name) would append ".npy" to ".NPY"
+                np.save(file, result.image.astype(np.float32))
         else:
-            iio.imwrite(tmp, tonemap_srgb(result.image), extension=".png")
-    if result.layers and suffix != ".exr":
-        with io.atomic_path(path.with_name(path.name + ".layers.npz")) as tmp:
-            np.savez_compressed(tmp, **result.layers)
-    io.write_json(path.with_name(path.name + ".json"), {**result.stats, **(metadata or {})})
+            iio.imwrite(tmps[0], tonemap_srgb(result.image), extension=".png")
+        tmps[1].write_text(text, encoding="utf-8")
+        if len(tmps) > 2:
+            with open(tmps[2], "wb") as file:
+                np.savez_compressed(file, **result.layers)
     return path
 
 

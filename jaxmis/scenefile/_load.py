@@ -65,14 +65,20 @@ SUPPORTED_EMITTERS = ("area (inside a shape)", "point")
 UNIFORM_SPECTRUM_RGB = (1.2047939, 0.948291, 0.9089161)
 #: Film parameters that only choose the output file format: accepted silently.
 _FILM_OUTPUT_ONLY = ("file_format", "component_format", "banner", "attach_log")
+#: Largest colour value and coordinate: squared distances and products of colours must stay
+#: finite in the renderer's float32.
+MAX_MAGNITUDE = 1e18
+MAX_SIDE = 65536  # film width and height
+MAX_SPP = 2**31 - 1
 
 
 class _Reader:
     """Typed access to one plugin's properties; warns about those never read."""
 
-    def __init__(self, plugin: Plugin, parsed: ParsedFile):
+    def __init__(self, plugin: Plugin, parsed: ParsedFile, label: str | None = None):
         self.p = plugin
         self.parsed = parsed
+        self.label = label or plugin.describe()
         self.used: set[str] = set()
 
     @property
@@ -80,7 +86,7 @@ class _Reader:
         return self.p.loc
 
     def what(self) -> str:
-        return self.p.describe()
+        return self.label
 
     def has(self, name: str) -> bool:
         return name in self.p.props
@@ -130,9 +136,12 @@ class _Reader:
             return tuple(float(c) for c in np.broadcast_to(default, (3,)))
         v = prop.value
         if prop.kind in ("float", "integer"):
-            return (float(v),) * 3
-        if prop.kind == "spectrum" and illuminant:
-            return tuple(float(x * w) for x, w in zip(v, UNIFORM_SPECTRUM_RGB))
+            v = (float(v),) * 3
+        elif prop.kind == "spectrum" and illuminant:
+            v = tuple(float(x * w) for x, w in zip(v, UNIFORM_SPECTRUM_RGB))
+        if not all(0 <= c <= MAX_MAGNITUDE for c in v):
+            raise fail(prop.loc, f"{self.what()}: {name!r} must lie in [0, {MAX_MAGNITUDE:g}] "
+                                 f"per channel, got {tuple(v)}")
         return tuple(v)
 
     def point(self, name: str, default) -> np.ndarray:
@@ -187,8 +196,9 @@ def _ior(r: _Reader, name: str, default: float) -> float:
                                  f"(known: {', '.join(IORS)})")
         return IORS[key]
     v = r.float(name, default)
-    if not v > 0:
-        raise fail(r.prop_loc(name), f"{r.what()}: {name!r} must be positive, got {v}")
+    if not 0 < v <= MAX_MAGNITUDE:
+        raise fail(r.prop_loc(name), f"{r.what()}: {name!r} must lie in (0, "
+                                     f"{MAX_MAGNITUDE:g}], got {v}")
     return v
 
 
@@ -209,8 +219,10 @@ def _alpha(r: _Reader, anisotropic: bool) -> tuple[float, float]:
         a = (r.float("alpha_u", None), r.float("alpha_v", None))
     else:
         a = (r.float("alpha", 0.1),) * 2
-    if not all(x >= 0 for x in a):
-        raise fail(r.loc, f"{r.what()}: roughness must be non-negative, got {a}")
+    if not all(0 < x <= MAX_MAGNITUDE for x in a):
+        where = r.prop_loc("alpha_u" if r.has("alpha_u") else "alpha")
+        raise fail(where, f"{r.what()}: roughness must be positive (for a smooth surface use "
+                          f"'{r.p.type.removeprefix('rough')}'), got {a}")
     return a
 
 
@@ -240,6 +252,15 @@ def _bsdf(obj: Plugin, loc: Loc, parsed: ParsedFile, on_emitter: bool, cache: di
 
 
 def _bsdf_uncached(obj: Plugin, loc: Loc, parsed: ParsedFile, on_emitter: bool, cache):
+    try:
+        return _material(obj, loc, parsed, on_emitter, cache)
+    except SceneFileError:
+        raise
+    except ValueError as e:  # refused by jaxmis.render.bsdf
+        raise fail(obj.loc, f"{obj.describe()}: {e}") from None
+
+
+def _material(obj: Plugin, loc: Loc, parsed: ParsedFile, on_emitter: bool, cache):
     r = _Reader(obj, parsed)
     t = obj.type
     if t == "diffuse":
@@ -316,7 +337,7 @@ def _file_has_normals(path: str) -> bool:
 
 
 def _shape(obj: Plugin, loc: Loc, parsed: ParsedFile, index: int, cache: dict) -> Shape:
-    r = _Reader(obj, parsed)
+    r = _Reader(obj, parsed, label=f"shape {index} {obj.describe()}")
     t = obj.type
     name = obj.id or f"{t}_{index}"
     bsdfs, emitters = [], []
@@ -334,11 +355,14 @@ def _shape(obj: Plugin, loc: Loc, parsed: ParsedFile, index: int, cache: dict) -
         e, elo = emitters[0]
         if e.type != "area":
             raise fail(elo, f"{e.describe()}: only 'area' emitters can be attached to a shape")
-        er = _Reader(e, parsed)
+        er = _Reader(e, parsed, label=f"{e.describe()} of {r.what()}")
         emitter = AreaEmitter(er.rgb("radiance", 1.0, illuminant=True))
         er.done()
     if bsdfs:
-        material = _bsdf(*bsdfs[0], parsed, emitter is not None, cache)
+        try:
+            material = _bsdf(*bsdfs[0], parsed, emitter is not None, cache)
+        except SceneFileError as e:
+            raise SceneFileError(f"{e} (the BSDF of {r.what()})") from None
     else:  # Mitsuba's default: diffuse 0.5, black on emitters
         material = B.diffuse(0.0 if emitter is not None else 0.5)
 
@@ -390,9 +414,33 @@ def _shape(obj: Plugin, loc: Loc, parsed: ParsedFile, index: int, cache: dict) -
         raise fail(obj.loc, f"{r.what()}: {e}") from None
     if mesh is not None and flip:
         mesh = mesh.flipped()
+    _check_geometry(r, mesh, sphere, emitter is not None, is_rect)
     r.done()
     return Shape(material=material, mesh=mesh, sphere=sphere, rectangle=is_rect,
                  emitter=emitter, name=name)
+
+
+def _check_geometry(r: _Reader, mesh, sphere, emitting: bool, is_rect: bool) -> None:
+    """Refuse what the renderer could not represent: coordinates beyond float32's safe range,
+    and emitters without area (their sampling densities would be infinite)."""
+    coords = mesh.vertices if mesh is not None else np.array([*sphere[0], sphere[1]])
+    if np.abs(coords).max(initial=0.0) > MAX_MAGNITUDE:
+        raise fail(r.loc, f"{r.what()}: coordinates beyond {MAX_MAGNITUDE:g} (the renderer "
+                          "computes in float32)")
+    if not emitting or mesh is None:
+        return
+    v = mesh.vertices.astype(np.float32)[mesh.faces]
+    e1, e2 = v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]
+    cross = np.linalg.norm(np.cross(e1, e2), axis=-1)
+    bad = ~(cross > 1e-6 * np.linalg.norm(e1, axis=-1) * np.linalg.norm(e2, axis=-1))
+    if np.any(bad):
+        raise fail(r.loc, f"{r.what()}: emitter triangle {int(np.argmax(bad))} is degenerate "
+                          "(zero area in float32)")
+    if is_rect:
+        u, w = (mesh.vertices[k] - mesh.vertices[0] for k in (1, 3))
+        if abs(u @ w) > 1e-6 * np.linalg.norm(u) * np.linalg.norm(w):
+            raise fail(r.loc, f"{r.what()}: a rectangle emitter's to_world must keep its edges "
+                              "perpendicular (no shear)")
 
 
 def _resolve(obj: Plugin, filename: str) -> str:
@@ -458,6 +506,9 @@ def _sensor(obj: Plugin, loc: Loc, parsed: ParsedFile) -> Sensor:
     if not np.allclose(lengths, 1.0, atol=1e-5):
         raise fail(r.prop_loc("to_world"), f"{r.what()}: scale factors in to_world are not "
                    f"allowed (axis lengths {lengths}), as in Mitsuba 3")
+    if np.abs(to_world[:3, 3]).max() > MAX_MAGNITUDE:
+        raise fail(r.prop_loc("to_world"), f"{r.what()}: position beyond {MAX_MAGNITUDE:g} "
+                   "(the renderer computes in float32)")
 
     width, height, spp = 768, 576, 4  # Mitsuba 3's defaults
     film = sampler = None
@@ -476,6 +527,9 @@ def _sensor(obj: Plugin, loc: Loc, parsed: ParsedFile) -> Sensor:
     if sampler is not None:
         sr = _Reader(sampler[0], parsed)
         spp = sr.int("sample_count", 4)
+        if not 1 <= spp <= MAX_SPP:
+            raise fail(sr.prop_loc("sample_count"), f"{sr.what()}: sample_count must lie in "
+                                                    f"[1, {MAX_SPP}], got {spp}")
         sr.ignore("seed")  # never changes the expected image
         sr.done()
     r.done()
@@ -490,8 +544,9 @@ def _film(obj: Plugin, loc: Loc, parsed: ParsedFile) -> tuple[int, int]:
     if obj.type == "ldrfilm":
         warn(obj.loc, f"{r.what()}: jaxmis outputs linear radiance (no tone mapping)")
     width, height = r.int("width", 768), r.int("height", 576)
-    if width < 1 or height < 1:
-        raise fail(obj.loc, f"{r.what()}: bad resolution {width}x{height}")
+    if not (1 <= width <= MAX_SIDE and 1 <= height <= MAX_SIDE):
+        raise fail(obj.loc, f"{r.what()}: bad resolution {width}x{height} (sides must lie in "
+                            f"[1, {MAX_SIDE}])")
     crop = (r.int("crop_offset_x", 0), r.int("crop_offset_y", 0),
             r.int("crop_width", width), r.int("crop_height", height))
     if crop != (0, 0, width, height):
@@ -552,7 +607,11 @@ def load_scene(path: str | os.PathLike, *, overrides: dict | None = None) -> Sce
     be loaded or would render differently from Mitsuba; warns `SceneFileWarning` for
     parameters that are ignored or approximated.
     """
-    parsed = parse_file(path, overrides)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # results are checked
+        return _load(parse_file(path, overrides))
+
+
+def _load(parsed: ParsedFile) -> Scene:
     root = parsed.root
     if root.category != "scene":
         raise fail(root.loc, f"the root element is <{root.category}>, expected <scene>")

@@ -131,7 +131,8 @@ class Plugin:
     search: list[str] = dataclasses.field(default_factory=list, repr=False)  # for filenames
 
     def describe(self) -> str:
-        return f"<{self.category} type='{self.type}'>"
+        ident = "" if self.id is None else f" id='{self.id}'"
+        return f"<{self.category} type='{self.type}'{ident}>"
 
 
 def to_snake_case(name: str) -> str:
@@ -164,11 +165,13 @@ def _parse_version(s: str, loc: Loc) -> tuple[int, int, int]:
     return v
 
 
-def _floats(s: str, loc: Loc, what: str) -> list[float]:
+def _floats(s: str, loc: Loc, what: str, count: int | None = None) -> list[float]:
     try:
         vals = [float(t) for t in s.replace(",", " ").split()]
     except ValueError:
         raise fail(loc, f"{what}: could not parse numbers from {s!r}") from None
+    if count is not None and len(vals) != count:
+        raise fail(loc, f"{what}: expected {count} number{'s' * (count > 1)}, got {s!r}")
     if not all(np.isfinite(vals)):
         raise fail(loc, f"{what}: non-finite value in {s!r}")
     return vals
@@ -180,7 +183,7 @@ class _Parser:
         self.params = {k: [v, False] for k, v in params.items()}
         self.ids: dict[str, Plugin] = {}
         self.refs: list[Prop] = []
-        self.files: list[str] = []
+        self.including: list[str] = []  # the files being parsed, outermost first
 
     # ---- substitution ----------------------------------------------------------------
 
@@ -206,9 +209,15 @@ class _Parser:
 
     def parse_file(self, path: str, search: list[str], include_loc: Loc | None = None):
         path = os.path.abspath(path)
-        if path in self.files and include_loc is not None:
+        if path in self.including:
             raise fail(include_loc, f"<include> of {path} forms a cycle")
-        self.files.append(path)
+        self.including.append(path)
+        try:
+            return self._parse_root(path, search)
+        finally:
+            self.including.pop()
+
+    def _parse_root(self, path: str, search: list[str]):
         root = _read_xml(path)
         loc = Loc(path, root.line)
         if root.tag not in OBJECT_TAGS:
@@ -331,10 +340,7 @@ class _Parser:
         what = f"<{tag} name='{name}'>"
         if tag == "float":
             _check_attrs(el, attrs, loc, {"name", "value"}, ("name", "value"))
-            try:
-                return float(attrs["value"])
-            except ValueError:
-                raise fail(loc, f"{what}: could not parse float {attrs['value']!r}") from None
+            return _floats(attrs["value"], loc, what, count=1)[0]
         if tag == "integer":
             _check_attrs(el, attrs, loc, {"name", "value"}, ("name", "value"))
             try:
@@ -375,6 +381,8 @@ class _Parser:
             for c in el.children:
                 cloc = Loc(loc.file, c.line)
                 m = _transform_op(c, self.subst(c.attrs, cloc), cloc) @ m
+            if not np.all(np.isfinite(m)):
+                raise fail(loc, f"{what}: the composed transform overflows")
             return m
         raise AssertionError(tag)
 
@@ -491,7 +499,10 @@ def parse_file(path, overrides: dict | None = None) -> ParsedFile:
     for k, v in (overrides or {}).items():
         params[str(k)] = str(v).lower() if isinstance(v, bool) else str(v)
     p = _Parser(params)
-    root, _ = p.parse_file(path, [])
+    try:
+        root, _ = p.parse_file(path, [])
+    except RecursionError:
+        raise SceneFileError(f"{path}: elements or includes nested too deeply") from None
     for ref in p.refs:
         if ref.value not in p.ids:
             known = ", ".join(sorted(p.ids)) or "none"
