@@ -19,6 +19,7 @@ from pathlib import Path
 COMMANDS = []
 MAX_INT = 2**31 - 1  # counts (passes, repetitions, ...) stay within int32 in jitted code
 MAX_SEED = 2**63 - 1  # `jax.random.key` takes a signed 64-bit seed
+MAX_BETA = 1000.0  # larger power-heuristic exponents are the maximum heuristic in floating point
 
 
 class Interrupted(KeyboardInterrupt):
@@ -98,7 +99,7 @@ def _add_toy(subparsers) -> None:
         "weights, and empirical variances of every estimator, for a 1D problem (JSON).",
     )
     parser.add_argument("problem", type=Path, help="problem description (JSON)")
-    parser.add_argument("--power-beta", type=real(0, low_open=True), default=2.0,
+    parser.add_argument("--power-beta", type=real(0, MAX_BETA, low_open=True), default=2.0,
                         help="power heuristic exponent")
     parser.add_argument("--cutoff", type=real(0, 1, low_open=True), default=0.1,
                         help="cutoff heuristic threshold c")

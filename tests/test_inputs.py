@@ -43,11 +43,12 @@ def refused(capsys, argv, *needles):
 
 
 @pytest.mark.parametrize("option, value, expected", [
-    ("--beta", "nan", "--beta: expected a finite number > 0, got 'nan'"),
-    ("--beta", "-3", "--beta: expected a finite number > 0"),
-    ("--beta", "inf", "--beta: expected a finite number > 0"),
-    ("--ridge", "nan", "--ridge: expected a finite number >= 0"),
-    ("--ridge", "-1", "--ridge: expected a finite number >= 0"),
+    ("--beta", "nan", "--beta: expected a number in (0, 1000], got 'nan'"),
+    ("--beta", "-3", "--beta: expected a number in (0, 1000]"),
+    ("--beta", "inf", "--beta: expected a number in (0, 1000]"),
+    ("--ridge", "nan", "--ridge: expected a number in [0, 1e+30]"),
+    ("--ridge", "-1", "--ridge: expected a number in [0, 1e+30]"),
+    ("--ridge", "1e300", "--ridge: expected a number in [0, 1e+30]"),
     ("--cutoff", "nan", "--cutoff: expected a number in (0, 1]"),
     ("--cutoff", "0", "--cutoff: expected a number in (0, 1]"),
     ("--cutoff", "1.5", "--cutoff: expected a number in (0, 1]"),
@@ -92,6 +93,16 @@ def test_upper_case_extension(tmp_path, capsys):
     assert np.load(tmp_path / "X.NPY").shape == (4, 4, 3)
     assert json.loads((tmp_path / "X.NPY.json").read_text())["spp"] == 1
     assert sorted(p.name for p in tmp_path.iterdir()) == ["X.NPY", "X.NPY.json"]
+
+
+@pytest.mark.parametrize("options", [
+    ["--strategy", "fan", "--ridge", "0", "--fan-batch", "1"],
+    ["--strategy", "cutoff", "--cutoff", "1", "--seed", str(2**63 - 1)],
+])
+def test_edge_values_render(tmp_path, capsys, options):
+    """Values at the edges of the accepted ranges render finite images."""
+    status, _ = run_cli(capsys, ["render", "veach", *TINY, *options, "--out", tmp_path / "x.npy"])
+    assert status == 0 and np.all(np.isfinite(np.load(tmp_path / "x.npy")))
 
 
 def test_scene_errors_through_the_cli(tmp_path, capsys):
@@ -216,8 +227,9 @@ def test_include_twice_is_not_a_cycle(tmp_path):
     (["--repetitions", "1"], "--repetitions: expected an integer in [2, "),
     (["--iterations", "1"], "--iterations: expected an integer in [2, "),
     (["--update", "0"], "--update: expected an integer in [1, "),
-    (["--power-beta", "nan"], "--power-beta: expected a finite number > 0"),
-    (["--power-beta", "0"], "--power-beta: expected a finite number > 0"),
+    (["--power-beta", "nan"], "--power-beta: expected a number in (0, 1000]"),
+    (["--power-beta", "0"], "--power-beta: expected a number in (0, 1000]"),
+    (["--power-beta", "1e300"], "--power-beta: expected a number in (0, 1000]"),
     (["--cutoff", "2"], "--cutoff: expected a number in (0, 1]"),
     (["--ridge", "-0.5"], "--ridge: expected a finite number >= 0"),
     (["--seed", "x"], "--seed: expected an integer"),
@@ -246,12 +258,21 @@ def test_toy_problem_files(tmp_path, capsys):
 # --------------------------------------------------------------------------- interrupts
 
 
+@pytest.fixture(scope="module")
+def compile_cache(tmp_path_factory):
+    """A persistent JAX compilation cache shared by the subprocesses (the second compiles
+    nothing)."""
+    return tmp_path_factory.mktemp("jax_cache")
+
+
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
-def test_interrupted_render_leaves_nothing(tmp_path, signum):
+def test_interrupted_render_leaves_nothing(tmp_path, compile_cache, signum):
     """A render of a built-in scene with a long --spp, interrupted once its progress bar
     shows (after compilation): one line, 128 + signum, no output and no temporary file."""
     out = tmp_path / "out" / "x.exr"
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu"}
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu",
+           "JAX_COMPILATION_CACHE_DIR": str(compile_cache),
+           "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
     err = bytearray()
     started = threading.Event()
     with subprocess.Popen(

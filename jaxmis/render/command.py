@@ -7,7 +7,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from .. import io
-from ..cli import MAX_SEED, integer, output_file, real
+from ..cli import MAX_BETA, MAX_SEED, integer, output_file, real
 from .integrator import LIGHT_SELECTIONS, TECHNIQUES
 from .output import check_output_path, write_render
 from .render import RenderConfig, render
@@ -30,6 +30,7 @@ def load_any_scene(name: str) -> Scene:
 
 
 MAX_SIDE = 65536  # pixels per side of the image
+MAX_RIDGE = 1e30  # the renderer's float32 would overflow on larger ridge weights
 
 
 def _resolution(text: str) -> tuple[int, int]:
@@ -76,7 +77,7 @@ def add_render_parser(subparsers) -> None:
                         help="render for this many wall-clock seconds instead")
     p.add_argument("--seed", type=integer(0, MAX_SEED), default=0)
     p.add_argument("--resolution", type=_resolution, help="WxH (default: the scene's film)")
-    p.add_argument("--beta", type=real(0, low_open=True), default=2.0,
+    p.add_argument("--beta", type=real(0, MAX_BETA, low_open=True), default=2.0,
                    help="power-heuristic exponent")
     p.add_argument("--cutoff", type=real(0, 1, low_open=True), default=0.1,
                    help="cutoff-heuristic threshold")
@@ -87,7 +88,8 @@ def add_render_parser(subparsers) -> None:
     p.add_argument("--train-spp", type=integer(1), default=4, dest="train_passes",
                    help="optimal-trained: training passes (part of --spp)")
     p.add_argument("--fan-batch", type=integer(1), default=4, help="fan: passes per ridge batch")
-    p.add_argument("--ridge", type=real(0), default=1.0, help="fan: ridge weight lambda")
+    p.add_argument("--ridge", type=real(0, MAX_RIDGE), default=1.0,
+                   help="fan: ridge weight lambda")
     p.add_argument("--layers", action="store_true",
                    help="also write per-pixel alpha, weights and variance estimates")
     p.add_argument("--out", required=True, type=_output, help="output .exr, .npy or .png")
