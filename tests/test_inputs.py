@@ -175,7 +175,9 @@ LIGHT = '<shape type="rectangle" id="lamp"><emitter type="area">{}</emitter></sh
      "to_world must keep its edges perpendicular"),
     ('<shape type="disk"><emitter type="area"/><transform name="to_world">'
      '<scale value="1e-30"/></transform></shape>', "disk",
-     "emitter triangle 0 is degenerate (zero area in float32)"),
+     "emitter triangle 0 is degenerate (collinear, or an area below 1e-30)"),
+    ('<shape type="sphere"><emitter type="area"/><float name="radius" value="1e-16"/>'
+     "</shape>", "sphere", "an emitting sphere needs a radius of at least 1e-15"),
 ])
 def test_scene_errors_name_file_line_and_shape(tmp_path, body, marker, expected):
     assert expected in load_error(write(tmp_path, body), marker)

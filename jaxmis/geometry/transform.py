@@ -107,12 +107,12 @@ def matrix(values) -> Matrix4:
         raise ValueError(f"matrix needs 16 values, got {m.size}")
     m = m.reshape(4, 4)
     if not np.all(np.isfinite(m)):
-        raise ValueError(f"matrix has non-finite entries:\n{m}")
+        raise ValueError(f"matrix has non-finite entries: {m.tolist()}")
     if not np.array_equal(m[3], [0.0, 0.0, 0.0, 1.0]):
         raise ValueError(f"matrix is not affine (last row {m[3]} != [0 0 0 1])")
     lin = m[:3, :3]
     if abs(np.linalg.det(lin)) <= 1e-12 * max(np.abs(lin).max(), 1e-300) ** 3:
-        raise ValueError(f"matrix is singular:\n{m}")
+        raise ValueError(f"matrix is singular: {m.tolist()}")
     return m.copy()
 
 

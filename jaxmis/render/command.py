@@ -101,7 +101,7 @@ def run_render(args) -> int:
     try:
         return _render(args)
     except (ValueError, OSError) as error:  # bad input: a clear message, no traceback
-        print(f"jaxmis render: {error}", file=sys.stderr)
+        print(f"jaxmis render: {' '.join(str(error).split())}", file=sys.stderr)  # one line
         return 2
     except KeyboardInterrupt:  # SIGINT, SIGTERM: end the progress bar before the message
         for bar in list(tqdm._instances):

@@ -68,6 +68,7 @@ _FILM_OUTPUT_ONLY = ("file_format", "component_format", "banner", "attach_log")
 #: Largest colour value and coordinate: squared distances and products of colours must stay
 #: finite in the renderer's float32.
 MAX_MAGNITUDE = 1e18
+MIN_AREA = 1e-30  # of an emitter's triangles and spheres: 1 / area must be finite in float32
 MAX_SIDE = 65536  # film width and height
 MAX_SPP = 2**31 - 1
 
@@ -427,15 +428,21 @@ def _check_geometry(r: _Reader, mesh, sphere, emitting: bool, is_rect: bool) -> 
     if np.abs(coords).max(initial=0.0) > MAX_MAGNITUDE:
         raise fail(r.loc, f"{r.what()}: coordinates beyond {MAX_MAGNITUDE:g} (the renderer "
                           "computes in float32)")
-    if not emitting or mesh is None:
+    if not emitting:
+        return
+    if mesh is None:
+        if not sphere[1] ** 2 >= MIN_AREA:
+            raise fail(r.loc, f"{r.what()}: an emitting sphere needs a radius of at least "
+                              f"{MIN_AREA ** 0.5:g}, got {sphere[1]:g}")
         return
     v = mesh.vertices.astype(np.float32)[mesh.faces]
     e1, e2 = v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]
-    cross = np.linalg.norm(np.cross(e1, e2), axis=-1)
-    bad = ~(cross > 1e-6 * np.linalg.norm(e1, axis=-1) * np.linalg.norm(e2, axis=-1))
+    cross = np.linalg.norm(np.cross(e1, e2), axis=-1)  # twice the area
+    sine = 1e-6 * np.linalg.norm(e1, axis=-1) * np.linalg.norm(e2, axis=-1)
+    bad = ~(cross > np.maximum(sine, 2 * MIN_AREA))
     if np.any(bad):
         raise fail(r.loc, f"{r.what()}: emitter triangle {int(np.argmax(bad))} is degenerate "
-                          "(zero area in float32)")
+                          f"(collinear, or an area below {MIN_AREA:g})")
     if is_rect:
         u, w = (mesh.vertices[k] - mesh.vertices[0] for k in (1, 3))
         if abs(u @ w) > 1e-6 * np.linalg.norm(u) * np.linalg.norm(w):
