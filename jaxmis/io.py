@@ -11,6 +11,7 @@ import importlib.metadata
 import json
 import os
 import platform
+import signal
 import sys
 import tempfile
 from collections.abc import Iterator, Sequence
@@ -59,12 +60,26 @@ def atomic_paths(*paths: str | os.PathLike) -> Iterator[list[Path]]:
         yield tmps
         umask = os.umask(0)
         os.umask(umask)
-        for tmp, path in zip(tmps, paths):
-            os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the usual permissions
-            os.replace(tmp, path)
+        with _signals_deferred():  # an interrupt lands after all renames, or before any
+            for tmp, path in zip(tmps, paths):
+                os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; the usual permissions
+                os.replace(tmp, path)
     finally:
         for tmp in tmps:
             tmp.unlink(missing_ok=True)
+
+
+@contextlib.contextmanager
+def _signals_deferred() -> Iterator[None]:
+    """Hold SIGINT and SIGTERM until the block ends (POSIX; elsewhere a no-op)."""
+    if not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 def write_bytes(path: str | os.PathLike, data: bytes) -> Path:

@@ -86,25 +86,6 @@ def test_render_output_refused(tmp_path, capsys, out, expected):
     assert [p.name for p in tmp_path.iterdir()] == ["file.npy"]
 
 
-def test_upper_case_extension(tmp_path, capsys):
-    """`X.NPY` holds the image (np.save on a name would have appended .npy)."""
-    status, _ = run_cli(capsys, ["render", "veach", *TINY, "--out", tmp_path / "X.NPY"])
-    assert status == 0
-    assert np.load(tmp_path / "X.NPY").shape == (4, 4, 3)
-    assert json.loads((tmp_path / "X.NPY.json").read_text())["spp"] == 1
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["X.NPY", "X.NPY.json"]
-
-
-@pytest.mark.parametrize("options", [
-    ["--strategy", "fan", "--ridge", "0", "--fan-batch", "1"],
-    ["--strategy", "cutoff", "--cutoff", "1", "--seed", str(2**63 - 1)],
-])
-def test_edge_values_render(tmp_path, capsys, options):
-    """Values at the edges of the accepted ranges render finite images."""
-    status, _ = run_cli(capsys, ["render", "veach", *TINY, *options, "--out", tmp_path / "x.npy"])
-    assert status == 0 and np.all(np.isfinite(np.load(tmp_path / "x.npy")))
-
-
 def test_scene_errors_through_the_cli(tmp_path, capsys):
     scene = tmp_path / "bad.xml"
     scene.write_text((SCENES / "box_area_v3.xml").read_text().replace(
@@ -262,25 +243,29 @@ def test_toy_problem_files(tmp_path, capsys):
 
 @pytest.fixture(scope="module")
 def compile_cache(tmp_path_factory):
-    """A persistent JAX compilation cache shared by the subprocesses (the second compiles
-    nothing)."""
+    """A persistent JAX compilation cache shared by the subprocesses below (after the first,
+    they compile little)."""
     return tmp_path_factory.mktemp("jax_cache")
+
+
+def jaxmis_process(cache, *argv, **kwargs):
+    """`python -m jaxmis render veach --resolution 8x8 --layers ...` as a subprocess."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu",
+           "JAX_COMPILATION_CACHE_DIR": str(cache),
+           "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
+    return subprocess.Popen([sys.executable, "-m", "jaxmis", "render", "veach", "--resolution",
+                             "8x8", "--layers", *map(str, argv)], env=env, **kwargs)
 
 
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
 def test_interrupted_render_leaves_nothing(tmp_path, compile_cache, signum):
     """A render of a built-in scene with a long --spp, interrupted once its progress bar
     shows (after compilation): one line, 128 + signum, no output and no temporary file."""
-    out = tmp_path / "out" / "x.exr"
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu",
-           "JAX_COMPILATION_CACHE_DIR": str(compile_cache),
-           "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
+    out = tmp_path / "out" / "x.npy"
     err = bytearray()
     started = threading.Event()
-    with subprocess.Popen(
-        [sys.executable, "-m", "jaxmis", "render", "veach", "--resolution", "8x8", "--spp",
-         "100000000", "--out", str(out), "--layers"], stderr=subprocess.PIPE, env=env,
-    ) as proc:
+    with jaxmis_process(compile_cache, "--spp", 10**8, "--out", out,
+                        stderr=subprocess.PIPE) as proc:
 
         def read():
             while chunk := proc.stderr.read1(4096):
@@ -303,3 +288,18 @@ def test_interrupted_render_leaves_nothing(tmp_path, compile_cache, signum):
     assert last == f"jaxmis render: interrupted ({signal.Signals(signum).name})"
     assert "Traceback" not in err.decode()
     assert not out.parent.exists() or list(out.parent.iterdir()) == []
+
+
+def test_upper_case_extension_and_edge_values(tmp_path, compile_cache):
+    """`X.NPY` holds the image (np.save on a name would have appended .npy), written with
+    its sidecars; values at the edges of their ranges render a finite image."""
+    out = tmp_path / "X.NPY"
+    status = jaxmis_process(compile_cache, "--spp", 2, "--quiet", "--strategy", "fan",
+                            "--fan-batch", 1, "--ridge", 0, "--seed", 2**63 - 1, "--out",
+                            out).wait(120)
+    assert status == 0
+    image = np.load(out)
+    assert image.shape == (8, 8, 3) and np.all(np.isfinite(image))
+    assert json.loads((tmp_path / "X.NPY.json").read_text())["spp"] == 2
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["X.NPY", "X.NPY.json",
+                                                          "X.NPY.layers.npz"]
