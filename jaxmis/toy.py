@@ -280,8 +280,8 @@ def parse_problem(data: Mapping[str, Any]) -> Problem:
     ```
 
     `uniform` defaults to the whole domain; mixtures may nest. Optional top-level `name` and
-    `description` are ignored. Scales are bounded so that every exact and empirical quantity
-    stays finite in float64: `WIDTH_RANGE`, `MIN_RELATIVE_WIDTH`, `MAX_SCALE`, `MAX_COUNT`.
+    `description` are ignored. Scales are bounded so that F, the densities and the quadrature
+    cannot overflow float64: `WIDTH_RANGE`, `MIN_RELATIVE_WIDTH`, `MAX_SCALE`, `MAX_COUNT`.
 
     **Arguments:**
     - `data`: the decoded JSON object.
