@@ -5,11 +5,12 @@ import sys
 from pathlib import Path
 
 from .. import io
+from ..estimators import STRATEGIES, make_strategy, strategy_options
+from ..cli import MAX_BETA, MAX_SEED, integer, output_file, real
 from .integrator import LIGHT_SELECTIONS, TECHNIQUES
 from .output import check_output_path, write_render
 from .render import RenderConfig, render
 from .scene import Scene
-from ..estimators import STRATEGIES, make_strategy
 
 
 def load_any_scene(name: str) -> Scene:
@@ -18,7 +19,7 @@ def load_any_scene(name: str) -> Scene:
 
     if name in BUILTIN_SCENES:
         return builtin_scene(name)
-    if name.endswith(".xml"):
+    if name.lower().endswith(".xml"):
         from ..mitsuba import load_scene
 
         return load_scene(name)
@@ -26,14 +27,26 @@ def load_any_scene(name: str) -> Scene:
                      "and not a .xml scene file")
 
 
+MAX_SIDE = 65536  # pixels per side of the image
+MAX_RIDGE = 1e30  # the renderer's float32 would overflow on larger ridge weights
+
+
 def _resolution(text: str) -> tuple[int, int]:
     try:
         width, height = (int(v) for v in text.lower().split("x"))
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected WxH, e.g. 256x256, got {text!r}") from None
-    if width < 1 or height < 1:
-        raise argparse.ArgumentTypeError(f"resolution must be positive, got {text!r}")
+    if not (1 <= width <= MAX_SIDE and 1 <= height <= MAX_SIDE):
+        raise argparse.ArgumentTypeError(f"expected WxH with sides in [1, {MAX_SIDE}], "
+                                         f"got {text!r}")
     return width, height
+
+
+def _output(text: str) -> Path:
+    try:
+        return check_output_path(output_file(text))
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
 
 
 def _techniques(text: str) -> tuple[str, ...]:
@@ -46,7 +59,10 @@ def _techniques(text: str) -> tuple[str, ...]:
     return names
 
 
-STRATEGY_OPTIONS = ("beta", "cutoff", "ab", "update", "train", "batch", "ridge")
+# strategy field -> its option
+STRATEGY_OPTIONS = {"beta": "--beta", "cutoff": "--cutoff", "ab": "--ab-heuristic",
+                    "update": "--update", "train": "--train-spp", "batch": "--fan-batch",
+                    "ridge": "--ridge"}
 
 
 def add_render_parser(subparsers) -> None:
@@ -59,27 +75,30 @@ def add_render_parser(subparsers) -> None:
                    help=f"comma-separated, of {', '.join(TECHNIQUES)} (default bsdf,spherical)")
     p.add_argument("--light-selection", default="uniform", choices=LIGHT_SELECTIONS)
     budget = p.add_mutually_exclusive_group()
-    budget.add_argument("--spp", type=int, help="passes (samples per pixel; default: scene's)")
-    budget.add_argument("--time", type=float, dest="time_budget",
+    budget.add_argument("--spp", type=integer(1), help="passes (samples per pixel; default: "
+                        "scene's)")
+    budget.add_argument("--time", type=real(0, low_open=True), dest="time_budget",
                         help="render for this many wall-clock seconds instead")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=integer(0, MAX_SEED), default=0)
     p.add_argument("--resolution", type=_resolution, help="WxH (default: the scene's film)")
     # strategy options (None: the strategy's default); each applies to the strategies that
     # have the field named by `dest`
-    p.add_argument("--beta", type=float, help="power exponent (power; optimal with "
-                   "--ab-heuristic power); default 2")
-    p.add_argument("--cutoff", type=float, help="cutoff-heuristic threshold (default 0.1)")
+    p.add_argument("--beta", type=real(0, MAX_BETA, low_open=True),
+                   help="power exponent (power; optimal with --ab-heuristic power); default 2")
+    p.add_argument("--cutoff", type=real(0, 1, low_open=True),
+                   help="cutoff-heuristic threshold (default 0.1)")
     p.add_argument("--ab-heuristic", dest="ab", choices=("balance", "power"),
                    help="optimal: weights estimating A and b (default balance)")
-    p.add_argument("--update", type=int, help="optimal-progressive update step U (default 1)")
-    p.add_argument("--train-spp", type=int, dest="train",
+    p.add_argument("--update", type=integer(1),
+                   help="optimal-progressive update step U (default 1)")
+    p.add_argument("--train-spp", type=integer(1), dest="train",
                    help="optimal-trained: training passes, part of --spp (default 4)")
-    p.add_argument("--fan-batch", type=int, dest="batch",
+    p.add_argument("--fan-batch", type=integer(1), dest="batch",
                    help="fan: passes per ridge batch (default 4)")
-    p.add_argument("--ridge", type=float, help="fan: ridge weight lambda (default 1)")
+    p.add_argument("--ridge", type=real(0, MAX_RIDGE), help="fan: ridge weight lambda (default 1)")
     p.add_argument("--layers", action="store_true",
                    help="also write per-pixel alpha, weights and variance estimates")
-    p.add_argument("--out", required=True, type=Path, help="output .exr, .npy or .png")
+    p.add_argument("--out", required=True, type=_output, help="output .exr, .npy or .png")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=run_render)
 
@@ -88,13 +107,15 @@ def run_render(args) -> int:
     try:
         return _render(args)
     except (ValueError, OSError) as error:  # bad input: a clear message, no traceback
-        print(f"jaxmis render: {error}", file=sys.stderr)
+        print(f"jaxmis render: {' '.join(str(error).split())}", file=sys.stderr)  # one line
         return 2
 
 
 def _render(args) -> int:
-    check_output_path(args.out)
     options = {k: getattr(args, k) for k in STRATEGY_OPTIONS if getattr(args, k) is not None}
+    foreign = [STRATEGY_OPTIONS[k] for k in options if k not in strategy_options(args.strategy)]
+    if foreign:
+        raise ValueError(f"{', '.join(foreign)}: not an option of --strategy {args.strategy}")
     config = RenderConfig(
         strategy=make_strategy(args.strategy, **options), techniques=args.techniques,
         light_selection=args.light_selection, spp=args.spp, time_budget=args.time_budget,

@@ -285,31 +285,30 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True) -> Rend
     start = time.perf_counter()
     passes = 0
     least = max(strategy.min_iterations, 2)
-    bar = tqdm(total=None if config.time_budget else spp, unit="pass", disable=not progress,
-               desc=f"{scene.name} {strategy.name}")
-    while True:
-        if config.time_budget is None:
-            if passes >= spp:
+    with tqdm(total=None if config.time_budget else spp, unit="pass", disable=not progress,
+              desc=f"{scene.name} {strategy.name}") as bar:
+        while True:
+            if config.time_budget is None:
+                if passes >= spp:
+                    break
+            elif (passes >= least and passes % strategy.granule == 0
+                  and time.perf_counter() - start + finalize_seconds >= config.time_budget):
                 break
-        elif (passes >= least and passes % strategy.granule == 0
-              and time.perf_counter() - start + finalize_seconds >= config.time_budget):
-            break
-        key = jax.random.fold_in(base, passes)
-        for t in range(n_tiles):
-            pixels = np.minimum(np.arange(t * tile, (t + 1) * tile), pixels_total - 1)
-            sh, ev, _ = trace_pass(prepared, prepared.arrays, jnp.asarray(pixels, jnp.int32),
-                                   jax.random.fold_in(key, t), timing)
-            s0 = time.perf_counter()
-            states[t] = strategy.add(counts, states[t], ev.pdfs, ev.f)
-            jax.block_until_ready(states[t])
-            timing["strategy"] += time.perf_counter() - s0
-            emission[t * tile:(t + 1) * tile] += np.stack(sh.emission, -1)
-            bad += int(ev.bad.sum())
-        passes += 1
-        elapsed = time.perf_counter() - start
-        bar.update(1)
-        bar.set_postfix(Msamples_s=f"{passes * pixels_total / elapsed / 1e6:.2f}")
-    bar.close()
+            key = jax.random.fold_in(base, passes)
+            for t in range(n_tiles):
+                pixels = np.minimum(np.arange(t * tile, (t + 1) * tile), pixels_total - 1)
+                sh, ev, _ = trace_pass(prepared, prepared.arrays, jnp.asarray(pixels, jnp.int32),
+                                       jax.random.fold_in(key, t), timing)
+                s0 = time.perf_counter()
+                states[t] = strategy.add(counts, states[t], ev.pdfs, ev.f)
+                jax.block_until_ready(states[t])
+                timing["strategy"] += time.perf_counter() - s0
+                emission[t * tile:(t + 1) * tile] += np.stack(sh.emission, -1)
+                bad += int(ev.bad.sum())
+            passes += 1
+            elapsed = time.perf_counter() - start
+            bar.update(1)
+            bar.set_postfix(Msamples_s=f"{passes * pixels_total / elapsed / 1e6:.2f}")
     s0 = time.perf_counter()
     images, layer_parts = [], []
     for state in states:
