@@ -23,6 +23,7 @@ Light technique: jaxmis uses the one Mitsuba uses, 'spherical' (cone) for sphere
 (uniform position) for rectangles and triangles; each scene has one kind of light.
 """
 
+import functools
 import pathlib
 import warnings
 
@@ -52,6 +53,7 @@ CASES = {
 }
 
 
+@functools.cache
 def _mitsuba_batches(path: pathlib.Path, spp: int) -> np.ndarray:
     scene = mi.load_file(str(path))
     integrator = mi.load_dict({"type": "direct", "emitter_samples": 1, "bsdf_samples": 1})
@@ -59,13 +61,14 @@ def _mitsuba_batches(path: pathlib.Path, spp: int) -> np.ndarray:
                               dtype=np.float64)[..., :3] for b in range(BATCHES)])
 
 
-def _jaxmis_batches(path: pathlib.Path, technique: str, spp: int) -> np.ndarray:
+def _jaxmis_batches(path: pathlib.Path, technique: str, spp: int,
+                    strategy: str = "power") -> np.ndarray:
     with warnings.catch_warnings():
         warnings.simplefilter("error", SceneFileWarning)  # these scenes load without caveats
         scene = load_scene(path)
     out = []
     for b in range(BATCHES):
-        cfg = RenderConfig(strategy="power", techniques=("bsdf", technique), spp=spp, seed=b)
+        cfg = RenderConfig(strategy=strategy, techniques=("bsdf", technique), spp=spp, seed=b)
         out.append(np.asarray(render(scene, cfg, progress=False).image, np.float64))
     return np.stack(out)
 
@@ -100,7 +103,10 @@ def test_image_means_match(rendered):
 
 
 def test_block_means_match(rendered):
-    name, jx, ref = rendered
+    assert_blocks_match(*rendered)
+
+
+def assert_blocks_match(name, jx, ref):
     mj, vj = block_stats(jx)
     mr, vr = block_stats(ref)
     sigma = np.sqrt(vj + vr)
@@ -125,3 +131,27 @@ def test_block_stats_detects_a_bias():
     mb, vb = block_stats(b)
     z = np.abs(ma - mb) / np.sqrt(va + vb)
     assert z[0, 0].min() > K and z.reshape(-1, 3)[1:].max() < K
+
+
+OPTIMAL = ("optimal", "optimal-progressive", "optimal-trained", "optimal-indep")
+
+
+@pytest.mark.parametrize("strategy", OPTIMAL)
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_optimal_strategies_match_mitsuba(name, strategy):
+    """Every optimal strategy (bsdf + the scene's light technique, at the power heuristic's
+    spp) against Mitsuba's image: the image mean within 3 sigma (sigma from the per-pixel
+    variance across batches of both renderers) and every block as in `test_block_means_match`.
+    The scenes hold occluders, spheres sampled by cone, lights sampled by area over rough
+    conductors and plastic: the cases where optimal MIS needs every technique's density."""
+    technique, jx_spp, mi_spp = CASES[name]
+    path = SCENES / name
+    jx, ref = _jaxmis_batches(path, technique, jx_spp, strategy), _mitsuba_batches(path, mi_spp)
+    pixels = ref[0].size
+    sigma = np.sqrt((jx.var(0, ddof=1).sum() / len(jx) + ref.var(0, ddof=1).sum() / len(ref))
+                    / pixels**2)
+    diff = jx.mean() - ref.mean()
+    assert abs(diff) < 3 * sigma, (
+        f"{name} {strategy}: image mean {jx.mean():.6g} vs Mitsuba {ref.mean():.6g} "
+        f"({diff / ref.mean():+.3%}, {diff / sigma:+.1f} sigma)")
+    assert_blocks_match(f"{name} {strategy}", jx, ref)
