@@ -2,20 +2,31 @@
 `mitsuba/python/chi2.py`, re-derived; used by tests/test_chi2.py).
 
 **Domains.** A domain maps `(u, v) ∈ [0, 1]²` bijectively onto a set of directions that
-contains the sampler's support, with the solid-angle Jacobian `dω = J(u, v) du dv`:
+contains the sampler's support, with the solid-angle Jacobian `dω = J(u, v) du dv`. Any
+bijective binning gives a valid chi-square test; these are chosen so that the bins resolve
+the densities and, where possible, so that the pdf has no discontinuity inside a bin (a
+discontinuity inside a bin makes the quadrature of its expected count inaccurate, which
+a 10⁶-sample test notices):
 
-- `cap`: a spherical cap of half-angle `theta_max` around `axis` (`theta_max = π`: the whole
-  sphere), `θ = theta_max · g(u)`, `φ = 2π v`, `J = sin θ · theta_max · g'(u) · 2π`, with a
-  radial warp `g`: `lin` (`u`, near equal-angle rings), `pole` (`u²`, rings refined at the
-  axis, for peaked lobes) or `rim` (`1 − (1 − u)²`, refined at the rim: it cancels the
-  integrable `1/cos β` singularity of a sphere's area density at its silhouette).
-- `gnomonic`: the central projection onto the plane at unit height along a normal,
+- `cap` (kind 0): a spherical cap of half-angle `theta_max` around `axis`,
+  `θ = theta_max · g(u)`, `φ = 2π v`, `J = sin θ · theta_max · g'(u) · 2π`, with a radial
+  warp `g`: `lin` (`u`), `pole` (`u²`) or `rim` (`1 − (1 − u)²`, refined at the rim: it
+  cancels the integrable `1/cos β` singularity of a sphere's area density at its
+  silhouette). Used for spheres, the cap being exactly the cone the sphere subtends.
+- `gnomonic` (kind 1): the central projection onto the plane at unit height along a normal,
   `w ∝ (a, b, 1)` in the normal's frame, `(a, b)` uniform over a box, `J = |box| cos³θ`
-  (the natural domain of the `parallel` light technique).
-
-Any bijective binning gives a valid chi-square test; these are chosen so that the bins
-resolve the densities (Mitsuba bins the whole sphere uniformly in `(cos θ, φ)`).
-
+  (the domain where the `parallel` technique is uniform, used where its clip line cuts
+  the light).
+- `hemisphere` (kind 2): the hemisphere around `±z` in `(θ, φ)` with smooth `sinh` warps
+  that concentrate the bins around a lobe direction `(θ_r, φ_r)` with widths
+  `(s_θ, s_φ)`: `θ = θ_r + s_θ sinh(c u + d)` over `[0, π/2]`,
+  `φ = φ_r + s_φ sinh(c' (2v − 1))` over `φ_r ± π`. The horizon, where every BSDF pdf
+  jumps to 0, is the domain's boundary. Used for BSDFs (the pdf is identically 0 on the
+  other hemisphere, which the normalisation test checks separately).
+- `light` (kind 3): a direction is binned by the point `y(u, v)` where its ray meets the
+  polygon light's plane: `y = p0 + u e1 + v e2` (rectangle), the collapsed square
+  `y = p0 + u (1 − v) e1 + u v e2` (triangle); `J = |cos β| / |y − x|² · dA/du dv`. The
+  bins are aligned with the light's edges, so the solid-angle pdf is smooth in each bin.
 **Expected counts.** The pdf is integrated over every bin by composite Gauss–Legendre
 quadrature (`sub × sub` sub-cells per bin, `q × q` nodes each). A second, coarser rule
 (`sub / 2`) gives the quadrature-error estimate `|I_fine − I_coarse|` used by the
@@ -39,6 +50,7 @@ import jax.numpy as jnp
 import numpy as np
 from scipy import stats
 
+from jaxmis.render import vec as V
 from jaxmis.render.vec import Vec3
 
 MIN_EXPECTED = 5.0
@@ -62,26 +74,28 @@ def frame_np(axis) -> np.ndarray:
 
 
 class Domain(NamedTuple):
-    """`kind` 0 = cap, 1 = gnomonic; `frame` rows `(s, t, n)` [3, 3]; `p` = cap:
-    `(theta_max, warp, 0, 0)`, gnomonic: `(a0, a1, b0, b1)`."""
+    """`kind` (static) 0 = cap, 1 = gnomonic, 2 = hemisphere, 3 = light; `m` [3, 3]: the
+    rows `(s, t, n)` of a frame (kinds 0–2) or `(p0 − x, e1, e2)` (kind 3); `p` [4]: cap
+    `(theta_max, warp, 0, 0)`, gnomonic `(a0, a1, b0, b1)`, hemisphere
+    `(θ_r, s_θ, φ_r, s_φ)`, light `(is_triangle, 0, 0, 0)`."""
 
     kind: int
-    frame: np.ndarray
+    m: np.ndarray
     p: np.ndarray
 
     def describe(self, iu: int, iv: int, nu: int, nv: int) -> str:
-        """Bin `(iu, iv)` in words (its centre in the domain's frame)."""
+        """Bin `(iu, iv)` in words (its centre)."""
         u, v = (iu + 0.5) / nu, (iv + 0.5) / nv
         if self.kind == 0:
-            t = _warp_np(u, int(self.p[1]))
-            return (f"bin({iu},{iv}): θ'={np.degrees(self.p[0] * t):.2f}°, "
-                    f"φ'={360 * v:.1f}°")
-        a0, a1, b0, b1 = self.p
-        return f"bin({iu},{iv}): a={a0 + u * (a1 - a0):.3f}, b={b0 + v * (b1 - b0):.3f}"
-
-
-def _warp_np(u, warp):
-    return [u, u * u, 1 - (1 - u) ** 2][warp]
+            t = [u, u * u, 1 - (1 - u) ** 2][int(self.p[1])]
+            return f"bin({iu},{iv}): θ'={np.degrees(self.p[0] * t):.2f}°, φ'={360 * v:.1f}°"
+        if self.kind == 1:
+            a0, a1, b0, b1 = self.p
+            return f"bin({iu},{iv}): a={a0 + u * (a1 - a0):.3f}, b={b0 + v * (b1 - b0):.3f}"
+        if self.kind == 2:
+            th, ph, _, _ = (float(np.asarray(c)) for c in _hemi(self.p, u, v, np))
+            return f"bin({iu},{iv}): θ={np.degrees(th):.2f}°, φ={np.degrees(ph):.1f}°"
+        return f"bin({iu},{iv}): light coordinates ({u:.3f}, {v:.3f})"
 
 
 def cap(axis, theta_max: float, warp: str = "lin") -> Domain:
@@ -90,6 +104,20 @@ def cap(axis, theta_max: float, warp: str = "lin") -> Domain:
 
 def gnomonic(normal, box) -> Domain:
     return Domain(1, frame_np(normal), np.asarray(box, dtype=np.float64))
+
+
+def hemisphere(side: float, theta_r: float, s_theta: float, phi_r: float,
+               s_phi: float) -> Domain:
+    """`side` ±1: the hemisphere around `±z` (the frame is `(x, ±y, ±z)`, right-handed)."""
+    m = np.diag([1.0, side, side])
+    return Domain(2, m, np.array([theta_r, s_theta, phi_r, s_phi]))
+
+
+def light_plane(light, x) -> Domain:
+    """Kind 3 for a `jaxmis.render.lights` rectangle or triangle seen from `x`."""
+    m = np.stack([np.asarray(light.p0) - np.asarray(x), np.asarray(light.e1),
+                  np.asarray(light.e2)])
+    return Domain(3, m, np.array([float(light.kind == 1), 0.0, 0.0, 0.0]))
 
 
 # ----------------------------------------------------------------------------------------
@@ -107,6 +135,21 @@ def _g_inv(t, warp):
     return jnp.where(warp == 1, jnp.sqrt(t), jnp.where(warp == 2, 1 - jnp.sqrt(1 - t), t))
 
 
+def _hemi_consts(p, xp):
+    d = xp.arcsinh(-p[0] / p[1])
+    c = xp.arcsinh((np.pi / 2 - p[0]) / p[1]) - d
+    c2 = xp.arcsinh(np.pi / p[3])
+    return c, d, c2
+
+
+def _hemi(p, u, v, xp):
+    """Hemisphere warp: `(θ, φ, dθ/du, dφ/dv)`."""
+    c, d, c2 = _hemi_consts(p, xp)
+    th = p[0] + p[1] * xp.sinh(c * u + d)
+    ph = p[2] + p[3] * xp.sinh(c2 * (2 * v - 1))
+    return th, ph, p[1] * c * xp.cosh(c * u + d), 2 * p[3] * c2 * xp.cosh(c2 * (2 * v - 1))
+
+
 def _world(frame, x, y, z):
     return Vec3(*(frame[0, i] * x + frame[1, i] * y + frame[2, i] * z for i in range(3)))
 
@@ -115,36 +158,93 @@ def _local(frame, w: Vec3):
     return tuple(frame[r, 0] * w.x + frame[r, 1] * w.y + frame[r, 2] * w.z for r in range(3))
 
 
-def forward(kind: int, frame, p, u, v):
-    """Directions and Jacobians `dω / (du dv)` at `(u, v)`."""
+def _row(m, r):
+    return Vec3(m[r, 0], m[r, 1], m[r, 2])
+
+
+def forward(kind, m, p, u, v):
+    """Directions and Jacobians `dω / (du dv)` at `(u, v)`. `kind`: a Python int, or a
+    traced one (then every map is evaluated and the right one selected)."""
+    if not isinstance(kind, int):
+        outs = [forward(k, m, p, u, v) for k in range(4)]
+        w, jac = outs[0]
+        for k in range(1, 4):
+            w = V.select(kind == k, outs[k][0], w)
+            jac = jnp.where(kind == k, outs[k][1], jac)
+        return w, jac
     if kind == 0:
         g, dg = _g(u, p[1])
         th = p[0] * g
         ph = 2 * jnp.pi * v
         st = jnp.sin(th)
-        w = _world(frame, st * jnp.cos(ph), st * jnp.sin(ph), jnp.cos(th))
+        w = _world(m, st * jnp.cos(ph), st * jnp.sin(ph), jnp.cos(th))
         return w, st * p[0] * dg * 2 * jnp.pi
-    a = p[0] + u * (p[1] - p[0])
-    b = p[2] + v * (p[3] - p[2])
-    inv = 1.0 / jnp.sqrt(1 + a * a + b * b)
-    w = _world(frame, a * inv, b * inv, inv)
-    return w, (p[1] - p[0]) * (p[3] - p[2]) * inv ** 3
+    if kind == 1:
+        a = p[0] + u * (p[1] - p[0])
+        b = p[2] + v * (p[3] - p[2])
+        inv = 1.0 / jnp.sqrt(1 + a * a + b * b)
+        w = _world(m, a * inv, b * inv, inv)
+        return w, (p[1] - p[0]) * (p[3] - p[2]) * inv ** 3
+    if kind == 2:
+        th, ph, dth, dph = _hemi(p, u, v, jnp)
+        st = jnp.sin(th)
+        w = _world(m, st * jnp.cos(ph), st * jnp.sin(ph), jnp.cos(th))
+        return w, st * dth * dph
+    tri = p[0] > 0.5
+    a = jnp.where(tri, u * (1 - v), u)
+    b = jnp.where(tri, u * v, v)
+    d0, e1, e2 = _row(m, 0), _row(m, 1), _row(m, 2)
+    dv = Vec3(d0.x + a * e1.x + b * e2.x, d0.y + a * e1.y + b * e2.y,
+              d0.z + a * e1.z + b * e2.z)
+    w, dist = V.safe_normalize(dv)
+    ng = V.cross(e1, e2)
+    cos_b = jnp.abs(V.dot(w, ng))  # |cos β| · |e1 × e2|
+    return w, cos_b / (dist * dist) * jnp.where(tri, u, 1.0)
 
 
-def inverse(kind: int, frame, p, w: Vec3, nu: int, nv: int):
+def inverse(kind, m, p, w: Vec3, nu: int, nv: int):
     """Flat bin index of each direction in `[0, nu·nv)`, or `nu·nv` outside the domain."""
-    x, y, z = _local(frame, w)
-    if kind == 0:
-        th = jnp.arctan2(jnp.sqrt(x * x + y * y), z)
-        t = th / p[0]
-        inside = t <= 1 + 1e-9  # rounding at the rim of an exact cap
-        u = _g_inv(jnp.clip(t, 0, 1), p[1])
-        v = (jnp.arctan2(y, x) / (2 * jnp.pi)) % 1.0
+    if not isinstance(kind, int):
+        out = inverse(0, m, p, w, nu, nv)
+        for k in range(1, 4):
+            out = jnp.where(kind == k, inverse(k, m, p, w, nu, nv), out)
+        return out
+    tol = 1e-9  # rounding at an exact boundary of the domain
+    if kind == 3:
+        d0, e1, e2 = _row(m, 0), _row(m, 1), _row(m, 2)
+        ng = V.cross(e1, e2)
+        t = V.safe_div(V.dot(d0, ng), V.dot(w, ng))
+        q = V.sub(V.scale(w, t), d0)
+        c11, c12, c22 = V.dot(e1, e1), V.dot(e1, e2), V.dot(e2, e2)
+        q1, q2 = V.dot(q, e1), V.dot(q, e2)
+        det = c11 * c22 - c12 * c12
+        a = (q1 * c22 - q2 * c12) / det
+        b = (q2 * c11 - q1 * c12) / det
+        tri = p[0] > 0.5
+        u = jnp.where(tri, a + b, a)
+        v = jnp.where(tri, V.safe_div(b, a + b), b)
+        inside = (t > 0) & (u >= -tol) & (u <= 1 + tol) & (v >= -tol) & (v <= 1 + tol)
+        inside = inside & jnp.where(tri, (a >= -tol) & (b >= -tol), True)
     else:
-        zs = jnp.where(z > 0, z, 1.0)
-        u = (x / zs - p[0]) / (p[1] - p[0])
-        v = (y / zs - p[2]) / (p[3] - p[2])
-        inside = (z > 0) & (u >= 0) & (u <= 1) & (v >= 0) & (v <= 1)
+        x, y, z = _local(m, w)
+        if kind == 0:
+            th = jnp.arctan2(jnp.sqrt(x * x + y * y), z)
+            t = th / p[0]
+            inside = t <= 1 + tol
+            u = _g_inv(jnp.clip(t, 0, 1), p[1])
+            v = (jnp.arctan2(y, x) / (2 * jnp.pi)) % 1.0
+        elif kind == 1:
+            zs = jnp.where(z > 0, z, 1.0)
+            u = (x / zs - p[0]) / (p[1] - p[0])
+            v = (y / zs - p[2]) / (p[3] - p[2])
+            inside = (z > 0) & (u >= 0) & (u <= 1) & (v >= 0) & (v <= 1)
+        else:
+            c, d, c2 = _hemi_consts(p, jnp)
+            th = jnp.arctan2(jnp.sqrt(x * x + y * y), z)
+            inside = z > 0
+            u = (jnp.arcsinh((th - p[0]) / p[1]) - d) / c
+            dphi = (jnp.arctan2(y, x) - p[2] + jnp.pi) % (2 * jnp.pi) - jnp.pi
+            v = 0.5 * (jnp.arcsinh(dphi / p[3]) / c2 + 1)
     iu = jnp.clip(jnp.floor(u * nu), 0, nu - 1).astype(jnp.int32)
     iv = jnp.clip(jnp.floor(v * nv), 0, nv - 1).astype(jnp.int32)
     return jnp.where(inside, iu * nv + iv, nu * nv)
@@ -166,16 +266,24 @@ def gauss_nodes(n_bins: int, sub: int, q: int) -> tuple[np.ndarray, np.ndarray]:
     return nodes, weights
 
 
-def bin_integrals(density_fn, kind, frame, p, nu, nv, sub, q):
-    """∫ pdf dω over each bin, `[nu, nv]`; `density_fn(w)` gives the pdf per steradian at
-    a flat `Vec3` of directions (traced; nodes built from numpy constants)."""
+def quadrature(nu: int, nv: int, sub: int, q: int):
+    """Node and weight arrays `(u, v, weight)` (flat, `nu · sub · q` by `nv · sub · q`)
+    for `bin_integrals`."""
     un, uw = gauss_nodes(nu, sub, q)
     vn, vw = gauss_nodes(nv, sub, q)
-    uu, vv = (jnp.asarray(a.ravel()) for a in np.meshgrid(un, vn, indexing="ij"))
-    w, jac = forward(kind, frame, p, uu, vv)
-    f = density_fn(w) * jac * jnp.asarray(np.outer(uw, vw).ravel())
+    uu, vv = np.meshgrid(un, vn, indexing="ij")
+    return uu.ravel(), vv.ravel(), np.outer(uw, vw).ravel()
+
+
+def bin_integrals(density_fn, kind, m, p, nodes, nu: int, nv: int):
+    """∫ pdf dω over each bin, `[nu, nv]`; `density_fn(w)` gives the pdf per steradian at
+    a flat `Vec3` of directions; `nodes` from `quadrature` (traced)."""
+    uu, vv, ww = nodes
+    w, jac = forward(kind, m, p, uu, vv)
+    f = density_fn(w) * jac * ww
     f = jnp.where(jnp.isfinite(f), f, 0.0)  # a node exactly on a singularity
-    return f.reshape(nu, sub * q, nv, sub * q).sum(axis=(1, 3))
+    per = int(round(np.sqrt(uu.shape[0] / (nu * nv))))  # nodes per bin and axis
+    return f.reshape(nu, per, nv, per).sum(axis=(1, 3))
 
 
 # ----------------------------------------------------------------------------------------

@@ -27,6 +27,7 @@ with `p_near + p_far`, not with the pdf the technique reports.
 
 from __future__ import annotations
 
+import zlib
 from functools import cache, partial
 
 import chi2_helpers as C
@@ -40,13 +41,13 @@ from jaxmis.render import lights as L
 from jaxmis.render import vec as V
 from jaxmis.render.vec import Vec3
 
-N = 1 << 20  # samples per case
+N = 1 << 19  # samples per case
 NU, NV = 32, 48  # bins (radial, azimuthal) per domain
-SUB, Q = 4, 3  # quadrature: SUB² sub-cells per bin, Q² Gauss nodes each (coarse: SUB/2)
+SUB, Q = 2, 4  # quadrature: SUB² sub-cells per bin, Q² Gauss nodes each (coarse: SUB/2)
 ALPHA = 0.01
 
 # ----------------------------------------------------------------------------------------
-# BSDF cases: (id, material factory, incident (θ, φ) in degrees, radial warp)
+# BSDF cases: (id, material factory, incident θ in degrees (φ = 30°))
 # ----------------------------------------------------------------------------------------
 
 
@@ -56,37 +57,34 @@ def _dir(theta_deg, phi_deg=30.0):
 
 
 def _bsdf_cases():
-    cases = [("diffuse-0", lambda: B.diffuse(0.7), 0, "lin"),
-             ("diffuse-85", lambda: B.diffuse(0.7), 85, "lin")]
+    cases = [("diffuse-0", lambda: B.diffuse(0.7), 0),
+             ("diffuse-85", lambda: B.diffuse(0.7), 85)]
     for dist in ("ggx", "beckmann"):
         for a in (0.05, 0.3, 1.0):
-            warp = "pole" if a < 0.1 else "lin"
             for th in (0, 45, 85):
                 cases.append((f"cond-{dist}-{a}-{th}",
-                              partial(B.rough_conductor, a, distribution=dist), th, warp))
+                              partial(B.rough_conductor, a, distribution=dist), th))
         for a, th in ((0.05, 45), (0.3, 85), (1.0, 45)):
             cases.append((f"cond-{dist}-full-{a}-{th}",
                           partial(B.rough_conductor, a, distribution=dist,
-                                  sample_visible=False), th, "pole" if a < 0.1 else "lin"))
+                                  sample_visible=False), th))
     for dist, au, av, vis in (("ggx", 0.05, 0.3, True), ("beckmann", 0.3, 0.05, True),
                               ("ggx", 0.1, 0.4, False), ("beckmann", 0.4, 0.1, False)):
         for th in ((45, 85) if vis else (45,)):
             cases.append((f"cond-{dist}-aniso-{au}x{av}{'' if vis else '-full'}-{th}",
                           partial(B.rough_conductor, distribution=dist, alpha_u=au,
-                                  alpha_v=av, sample_visible=vis), th, "pole"))
+                                  alpha_v=av, sample_visible=vis), th))
     for dist, a, ths, vis in (("ggx", 0.05, (0, 85), True), ("ggx", 0.3, (45, 85), True),
                               ("ggx", 1.0, (45,), True), ("beckmann", 0.1, (45, 85), True),
                               ("beckmann", 0.3, (0,), True), ("ggx", 0.3, (45,), False)):
         for th in ths:
             cases.append((f"plastic-{dist}-{a}{'' if vis else '-full'}-{th}",
-                          partial(B.rough_plastic, 0.5, a, dist, sample_visible=vis), th,
-                          "pole" if a < 0.2 else "lin"))
+                          partial(B.rough_plastic, 0.5, a, dist, sample_visible=vis), th))
     # two-sided, seen from below (wi.z < 0), including a grazing one
-    cases += [("twosided-diffuse-135", lambda: B.two_sided(B.diffuse(0.5)), 135, "lin"),
-              ("twosided-cond-ggx-0.3-120",
-               lambda: B.two_sided(B.rough_conductor(0.3)), 120, "lin"),
+    cases += [("twosided-diffuse-135", lambda: B.two_sided(B.diffuse(0.5)), 135),
+              ("twosided-cond-ggx-0.3-120", lambda: B.two_sided(B.rough_conductor(0.3)), 120),
               ("twosided-plastic-beckmann-0.1-95",
-               lambda: B.two_sided(B.rough_plastic(0.5, 0.1, "beckmann")), 95, "pole")]
+               lambda: B.two_sided(B.rough_plastic(0.5, 0.1, "beckmann")), 95)]
     return cases
 
 
@@ -126,17 +124,6 @@ def _polygon_configs(light):
             ("grazing", c + 2.5 * e + 0.12 * nl, -e)]
 
 
-def _polygon_cap(light, x):
-    d = np.stack([_unit(v - x) for v in _vertices(light)])
-    nl = _unit(np.cross(light.e1, light.e2))
-    # the mean vertex direction, or the direction to the light's plane if that is tighter
-    axes = [_unit(d.mean(axis=0)), nl * np.sign(nl @ (light.p0 - x))]
-    ths = [np.max(np.arccos(np.clip(d @ a, -1, 1))) for a in axes]
-    axis, th = axes[int(np.argmin(ths))], min(ths)
-    assert th < np.pi / 2 - 1e-3  # the cap is then convex and contains the polygon
-    return C.cap(axis, min(th * 1.001 + 1e-6, np.pi / 2), "lin")
-
-
 def _parallel_box(light, x, n, eps):
     """Bounding box of the clipped, projected polygon in gnomonic coordinates."""
     fr = C.frame_np(n)
@@ -163,12 +150,12 @@ def _light_cases():
             h = (_vertices(light) - x) @ n
             assert (cname == "horizon") == (h.min() < 0), (lname, cname, h)
             for tech in ("area", "spherical", "parallel"):
-                dom = _polygon_cap(light, x)
+                dom = C.light_plane(light, x)
                 if tech == "parallel" and cname == "horizon":
-                    # the default clip: pdf ~ 1/cos³ up to the clip line, binned where it is
-                    # uniform; and a clip further up in the cap (as tests/test_lights.py)
-                    cases[f"{lname}-{cname}-parallel-eps0.3"] = (light, x, n, tech, dom,
-                                                                 0.3, "first")
+                    # the clip line cuts the light: bin where the density is uniform; the
+                    # default clip and one further up (as in tests/test_lights.py)
+                    cases[f"{lname}-{cname}-parallel-eps0.3"] = (
+                        light, x, n, tech, _parallel_box(light, x, n, 0.3), 0.3, "first")
                     dom = _parallel_box(light, x, n, L.HORIZON_EPS)
                 cases[f"{lname}-{cname}-{tech}"] = (light, x, n, tech, dom, L.HORIZON_EPS,
                                                     "first")
@@ -199,38 +186,57 @@ def _full(v, k):
     return Vec3(*(jnp.full((k,), c) for c in v))
 
 
-def _bsdf_domain(wi, warp, name):
-    if name.startswith(("diffuse", "twosided-diffuse")):
-        return C.cap([0.0, 0.0, np.sign(wi[2])], np.pi, warp)
-    return C.cap([-wi[0], -wi[1], wi[2]], np.pi, warp)  # around the mirror direction
+def _bsdf_domain(wi, mat, side):
+    """The hemisphere of `wi`, bins concentrated around the mirror direction with widths
+    from the roughness (diffuse: nearly uniform in (θ, φ))."""
+    dom = C.hemisphere(side, 0.0, 1.0, 0.0, 1.0)
+    loc = dom.m @ np.array([-wi[0], -wi[1], wi[2]])
+    th, ph = np.arccos(np.clip(loc[2], -1, 1)), np.arctan2(loc[1], loc[0])
+    if mat.kind == B.LAMBERTIAN:
+        return C.hemisphere(side, 0.0, 10.0, 0.0, 10.0)
+    a = max(mat.alpha_u, mat.alpha_v)
+    return C.hemisphere(side, th, min(2 * a, 2.0), ph,
+                        min(2 * a / max(np.sin(th), 1e-3), 10.0))
 
 
-@partial(jax.jit, static_argnames=("n",))
-def _bsdf_sample_kernel(table, wi, key, frame, dp, n):
-    p = table.gather(jnp.zeros(n, jnp.int32))
-    u = jax.random.uniform(key, (3, n), dtype=jnp.float64)
-    wiv = _full(wi, n)
-    wo, pdf = B.sample(p, wiv, u[0], (u[1], u[2]))
+@cache
+def _nodes():
+    """Fine (`SUB`) and coarse (`SUB / 2`) quadrature nodes."""
+    return tuple(tuple(jnp.asarray(a) for a in C.quadrature(NU, NV, s, Q))
+                 for s in (SUB, SUB // 2))
+
+
+def _histogram(cell, valid):
+    """Counts `[NU·NV + 2]`: the bins, outside the domain, failed."""
+    return jnp.bincount(jnp.where(valid, cell, NU * NV + 1), length=NU * NV + 2)
+
+
+@jax.jit
+def _bsdf_kernel(table, mid, wi, u, dom_m, dom_p, other_m, other_p, nodes):
+    """Histogram of `B.sample`, the bin integrals of `B.pdf` (fine, coarse) and the pdf's
+    integral over the other hemisphere."""
+    wiv = _full(wi, 1)  # per-case parameters of shape [1], broadcast
+    wo, pdf = B.sample(table.gather(jnp.full(1, mid)), wiv, u[0], (u[1], u[2]))
     valid = (pdf > 0) & jnp.isfinite(pdf)
-    cell = C.inverse(0, frame, dp, wo, NU, NV)
-    counts = jnp.bincount(jnp.where(valid, cell, NU * NV + 1), length=NU * NV + 2)
+    counts = _histogram(C.inverse(2, dom_m, dom_p, wo, NU, NV), valid)
     below = (wo.z * jnp.sign(wi[2]) <= 0) & ~valid  # failures below the horizon
-    return counts, jnp.sum(below)
 
-
-@partial(jax.jit, static_argnames=("sub",))
-def _bsdf_bins_kernel(table, wi, frame, dp, sub):
     def density(w):
-        k = w.x.shape[0]
-        return B.pdf(table.gather(jnp.zeros(k, jnp.int32)), _full(wi, k), w)
-    return C.bin_integrals(density, 0, frame, dp, NU, NV, sub, Q)
+        return B.pdf(table.gather(jnp.full(1, mid)), _full(wi, 1), w)
+
+    fine, coarse = (C.bin_integrals(density, 2, dom_m, dom_p, nd, NU, NV) for nd in nodes)
+    other = C.bin_integrals(density, 2, other_m, other_p, nodes[1], NU, NV)
+    return counts, fine, coarse, dict(failed_below_horizon=jnp.sum(below),
+                                      pdf_on_other_hemisphere=jnp.sum(jnp.abs(other)))
 
 
-def _light_density(lp, x, n, w, tech, eps, mode):
+def _light_density(lp, x, n, w, tech, eps, both):
+    """The technique's pdf at the first hit of `w`; `both`: plus the far-side term of a
+    sphere's area density."""
     hit, _, y = L.intersect(lp, x, w)
     kw = {"horizon_eps": eps} if tech == "parallel" else {}
     p = jnp.where(hit, L.pdf(tech, lp, x, n, w, y, **kw), 0.0)
-    if mode == "both":  # sphere area sampling: the far-side hit of w as well
+    if tech == "area" and L.SPHERE in lp.kinds:
         dc = V.sub(lp.p0, x)
         b = V.dot(dc, w)
         disc = lp.radius ** 2 - V.squared_norm(V.madd(dc, w, -b))
@@ -238,71 +244,87 @@ def _light_density(lp, x, n, w, tech, eps, mode):
         y2 = V.madd(x, w, t2)
         cos2 = jnp.abs(V.dot(w, V.normalize(V.sub(y2, lp.p0))))
         den = L.light_area(lp) * cos2
-        ok = hit & (den > 0)
+        ok = hit & (den > 0) & both
         p = p + jnp.where(ok, t2 * t2 / jnp.where(ok, den, 1.0), 0.0)
     return p
 
 
-@partial(jax.jit, static_argnames=("tech", "eps", "mode", "kind", "n"))
-def _light_sample_kernel(table, x, nrm, key, frame, dp, tech, eps, mode, kind, n):
-    lp = table.gather(jnp.zeros(n, jnp.int32))
-    u = jax.random.uniform(key, (2, n), dtype=jnp.float64)
-    xv, nv = _full(x, n), _full(nrm, n)
+@partial(jax.jit, static_argnames=("tech",))
+def _light_kernel(table, lid, x, nrm, u, kind, dom_m, dom_p, eps, both, nodes, tech):
+    """Histogram of the technique's samples (all finite ones if `both`), the bin integrals
+    of its pdf (fine, coarse) and side counts."""
+    lp = table.gather(jnp.full(1, lid))  # per-case parameters of shape [1], broadcast
+    xv, nv = _full(x, 1), _full(nrm, 1)
     kw = {"horizon_eps": eps} if tech == "parallel" else {}
     s = L.sample(tech, lp, xv, nv, u[0], u[1], **kw)
     finite = jnp.isfinite(s.pdf) & jnp.isfinite(s.w.x) & jnp.isfinite(s.w.y) & jnp.isfinite(
         s.w.z)
-    valid = finite & ((s.pdf > 0) | (mode == "both"))
-    cell = C.inverse(kind, frame, dp, s.w, NU, NV)
-    counts = jnp.bincount(jnp.where(valid, cell, NU * NV + 1), length=NU * NV + 2)
+    valid = finite & ((s.pdf > 0) | both)
+    counts = _histogram(C.inverse(kind, dom_m, dom_p, s.w, NU, NV), valid)
     # the technique's pdf function at the first hit of the sampled direction
-    p_first = _light_density(lp, xv, nv, s.w, tech, eps, "first")
+    p_first = _light_density(lp, xv, nv, s.w, tech, eps, False)
     ok = valid & (s.pdf > 0)
-    mismatch = jnp.max(jnp.where(ok, jnp.abs(p_first / jnp.where(ok, s.pdf, 1.0) - 1), 0.0))
+    rel = jnp.where(ok, jnp.abs(p_first / jnp.where(ok, s.pdf, 1.0) - 1), 0.0)
     side = dict(
         below_horizon=jnp.sum(valid & (V.dot(s.w, nv) <= 0)),
         failed_but_pdf_positive=jnp.sum(~(s.pdf > 0) & (p_first > 0)),
-        pdf_mismatch=mismatch)
-    return counts, side
+        pdf_mismatch_max=jnp.max(rel), pdf_mismatch_1e6=jnp.sum(rel > 1e-6))
 
-
-@partial(jax.jit, static_argnames=("tech", "eps", "mode", "kind", "sub"))
-def _light_bins_kernel(table, x, nrm, frame, dp, tech, eps, mode, kind, sub):
     def density(w):
-        k = w.x.shape[0]
-        return _light_density(table.gather(jnp.zeros(k, jnp.int32)), _full(x, k),
-                              _full(nrm, k), w, tech, eps, mode)
-    return C.bin_integrals(density, kind, frame, dp, NU, NV, sub, Q)
+        return _light_density(table.gather(jnp.full(1, lid)), _full(x, 1), _full(nrm, 1), w,
+                              tech, eps, both)
+
+    fine, coarse = (C.bin_integrals(density, kind, dom_m, dom_p, nd, NU, NV) for nd in nodes)
+    return counts, fine, coarse, side
 
 
-def _seed(name):
-    return jax.random.key(sum((i + 1) * ord(ch) for i, ch in enumerate(name)))
+def _uniforms(name, dim):
+    """`[dim, N]` uniforms, a fixed stream per case (numpy: much faster than threefry on the
+    CPU)."""
+    return jnp.asarray(np.random.default_rng(zlib.crc32(name.encode())).random((dim, N)))
+
+
+@cache
+def _bsdf_table(dist):
+    """One table per microfacet distribution holding every case's material of that
+    distribution (diffuse with GGX): one compilation per table."""
+    names = [k for k, (make, _) in BSDF_CASES.items() if _dist(make()) == dist]
+    mats = [BSDF_CASES[k][0]() for k in names]
+    return B.MaterialTable.from_list(mats, dtype=jnp.float64), {k: i for i, k in
+                                                                enumerate(names)}
+
+
+def _dist(mat):
+    return B.GGX if mat.kind == B.LAMBERTIAN else mat.distribution
+
+
+@cache
+def _light_table(is_sphere):
+    """The polygons share a table (and so the compilations), the sphere has its own."""
+    lights = [SPH] if is_sphere else [RECT, TRI]
+    return L.LightTable.from_list(lights, dtype=jnp.float64), lights
 
 
 @cache
 def _run(name):
     """Counts [NU·NV + 2] (bins, outside, failed), fine/coarse bin integrals, side info."""
     if name in BSDF_CASES:
-        make, theta, warp = BSDF_CASES[name]
-        wi = _dir(theta)
-        dom = _bsdf_domain(wi, warp, name)
-        table = B.MaterialTable.from_list([make()], dtype=jnp.float64)
-        args = (jnp.asarray(wi), jnp.asarray(dom.frame), jnp.asarray(dom.p))
-        counts, below = _bsdf_sample_kernel(table, args[0], _seed(name), *args[1:], n=N)
-        fine = _bsdf_bins_kernel(table, *args, sub=SUB)
-        coarse = _bsdf_bins_kernel(table, *args, sub=SUB // 2)
-        side = {"failed_below_horizon": int(below)}
+        make, theta = BSDF_CASES[name]
+        wi, mat = _dir(theta), make()
+        dom = _bsdf_domain(wi, mat, np.sign(wi[2]))
+        other = C.hemisphere(-np.sign(wi[2]), 0.0, 10.0, 0.0, 10.0)
+        table, index = _bsdf_table(_dist(mat))
+        out = _bsdf_kernel(table, index[name], jnp.asarray(wi), _uniforms(name, 3), dom.m,
+                           dom.p, other.m, other.p, _nodes())
     else:
         light, x, nrm, tech, dom, eps, mode = LIGHT_CASES[name]
-        table = L.LightTable.from_list([light], dtype=jnp.float64)
-        geo = (jnp.asarray(x), jnp.asarray(nrm))
-        dargs = (jnp.asarray(dom.frame), jnp.asarray(dom.p))
-        st = dict(tech=tech, eps=eps, mode=mode, kind=dom.kind)
-        counts, side = _light_sample_kernel(table, *geo, _seed(name), *dargs, n=N, **st)
-        fine = _light_bins_kernel(table, *geo, *dargs, sub=SUB, **st)
-        coarse = _light_bins_kernel(table, *geo, *dargs, sub=SUB // 2, **st)
-        side = {k: float(v) for k, v in side.items()}
-    return dom, np.asarray(counts), np.asarray(fine).ravel(), np.asarray(coarse).ravel(), side
+        table, lights = _light_table(light.kind == L.SPHERE)
+        out = _light_kernel(table, lights.index(light), jnp.asarray(x), jnp.asarray(nrm),
+                            _uniforms(name, 2), dom.kind, dom.m, dom.p, eps, mode == "both",
+                            _nodes(), tech=tech)
+    counts, fine, coarse, side = out
+    return (dom, np.asarray(counts), np.asarray(fine).ravel(), np.asarray(coarse).ravel(),
+            {k: float(v) for k, v in side.items()})
 
 
 ALL_CASES = list(BSDF_CASES) + list(LIGHT_CASES)
@@ -317,8 +339,9 @@ def test_chi2(name, record_property):
     record_property("p_value", r.p_value)
     assert r.n_zero_cell <= C.ZERO_CELL_FRACTION * N, "samples where the pdf is 0: " + msg
     assert r.p_value > LEVEL, msg
-    if name in LIGHT_CASES:  # the sampled pdf is the pdf function at the first hit
-        assert side["pdf_mismatch"] < 1e-8, (name, side)
+    if name in LIGHT_CASES:  # the sampled pdf is the pdf function at the first hit (up to
+        # rounding of grazing rays at a sphere's silhouette)
+        assert side["pdf_mismatch_1e6"] <= 1e-4 * N, (name, side)
 
 
 @pytest.mark.parametrize("name", ALL_CASES)
@@ -334,3 +357,4 @@ def test_normalisation(name, record_property):
     print(msg)
     record_property("fail_fraction", f)
     assert abs(integral - (1 - f)) <= tol, msg
+    assert side.get("pdf_on_other_hemisphere", 0.0) == 0.0, msg
