@@ -1,28 +1,40 @@
 """Chi-square goodness-of-fit tests of every direction sampler (BSDFs and light techniques),
-Mitsuba-style; the machinery and its conventions are in tests/chi2_helpers.py.
+Mitsuba-style; the machinery (domains, quadrature, pooling) is in tests/chi2_helpers.py.
 
-For each sampler configuration ("case"), `N` samples are drawn with a fixed key, the valid
-ones (pdf > 0 and finite) are binned in a domain adapted to the case, and
+For each sampler configuration ("case": a BSDF and incident direction, or a light, a
+technique and a shading point with its normal), `N` samples are drawn from fixed uniform
+streams, the valid ones (pdf > 0 and finite) are binned in a domain adapted to the case
+(a warped hemisphere for BSDFs, the light's own plane for polygons, the subtended cone for
+spheres, the gnomonic plane for `parallel` where its clip line cuts the light), and
 
 - `test_chi2`: Pearson's test of the histogram against the sampler's pdf (the BSDF's
-  `pdf(wi, wo)`, the technique's `pdf(w, y)` at the first hit `y` of `w`) integrated over
-  the bins; the family-wise significance is `ALPHA = 0.01` over all `N_CHI2` tests
-  (Šidák: each test at `1 − (1 − ALPHA)^(1/N_CHI2)`).
-- `test_normalisation`: ∫ pdf dω over the domain (which contains every direction the
-  sampler can produce and every direction where its pdf is non-zero) equals
-  `1 − P(fail)`, `P(fail)` estimated by the fraction `f` of failed samples:
+  `pdf(wi, wo)`; the technique's `pdf(w, y)` at the first hit `y` of `w`) integrated over
+  the bins; family-wise significance `ALPHA = 0.01` over all `N_CHI2` tests (Šidák: each
+  at `1 − (1 − ALPHA)^(1/N_CHI2)` ≈ 1.3e-4). The message gives p, χ², dof and the worst
+  cells. Light cases also check that the returned pdf equals `pdf(w, first hit)`.
+- `test_normalisation`: ∫ pdf dω over the domain (it contains every direction where the
+  pdf is non-zero; for BSDFs the pdf on the other hemisphere is checked to be exactly 0)
+  equals `1 − P(fail)`, `P(fail)` estimated by the fraction `f` of failed samples:
   `|∫ pdf − (1 − f)| ≤ 4 sqrt(max(f (1 − f), 1/N) / N) + 2 |I_fine − I_coarse| + 1e-6`.
+- `test_normalisation_stratified`: the same with `f` from a jittered 1024² grid of the 2D
+  sample, for a few microfacet cases, which resolves the Beckmann finding below.
 
-Run with `-rP` to see every case's p-value, failure fraction and side counts.
+Run with `-rA` to see every case's p-value, failure fraction and side counts.
 
-**Sphere, `area`.** A uniform point on the *whole* sphere; points on the far side (not
-visible from `x`) are returned with pdf 0, i.e. they are failures, and the pdf of a
-direction is that of its near-side (first) hit only. The cases `sphere-*-area` test the
-valid samples against this pdf (normalised to the visible fraction `(1 − r/d) / 2`), and
-`sphere-*-area-all` test the directions of *all* samples, far side included, against
-`p_near + p_far` (normalised to 1): the far-side samples point into the same cone, so an
-integrator that traced them (instead of dropping them, as pdf 0 asks) would be sampling
-with `p_near + p_far`, not with the pdf the technique reports.
+**Findings.** (1) Beckmann, visible normals: `pdf` = D·G1(wi)/(4 cos θi) with Mitsuba's
+rational fit of G1, but the sampler draws the exact visible-normal distribution, whose
+normaliser is the exact G1 (Smith, erf form): the reported pdf is the true density times
+G1_fit/G1_exact ∈ [0.9970, 1.0031] (constant per wi, so the chi-square shape tests pass
+and only the normalisation shows it; Mitsuba 3 has the same mismatch). Marked xfail
+(strict) here; using the exact G1 in the pdf makes them pass. (2) Sphere, `area`: a
+uniform point on the *whole* sphere; far-side points (not visible from `x`) are returned
+with pdf 0, i.e. as failures (probability `(1 + r/d) / 2`), and the pdf of a direction is
+that of its near-side (first) hit only. The `sphere-*-area` cases test the valid samples
+against this pdf (normalised to the visible fraction `(1 − r/d) / 2`); the
+`sphere-*-area-all` cases test the directions of *all* samples against `p_near + p_far`
+(normalised to 1): the far-side samples point into the same cone, so an integrator that
+traced them (instead of dropping them, as pdf 0 asks) would be sampling with
+`p_near + p_far`, not with the pdf the technique reports.
 """
 
 from __future__ import annotations
@@ -328,6 +340,11 @@ def _run(name):
 
 
 ALL_CASES = list(BSDF_CASES) + list(LIGHT_CASES)
+BECKMANN_G1 = ("the Beckmann visible-normal pdf D·G1(wi)/(4 cos θi) uses Mitsuba's rational "
+               "approximation of Smith's G1, while the sampler draws the exact visible-normal "
+               "distribution (normalised by the exact G1): pdf/true density = "
+               "G1_approx/G1_exact ∈ [0.9970, 1.0031]")
+NORM_XFAIL = {"cond-beckmann-1.0-85"}  # where N random samples resolve it
 
 
 @pytest.mark.parametrize("name", ALL_CASES)
@@ -344,7 +361,9 @@ def test_chi2(name, record_property):
         assert side["pdf_mismatch_1e6"] <= 1e-4 * N, (name, side)
 
 
-@pytest.mark.parametrize("name", ALL_CASES)
+@pytest.mark.parametrize("name", [
+    pytest.param(k, marks=pytest.mark.xfail(strict=True, reason=BECKMANN_G1))
+    if k in NORM_XFAIL else k for k in ALL_CASES])
 def test_normalisation(name, record_property):
     _, counts, fine, coarse, side = _run(name)
     f = counts[NU * NV + 1] / N  # failed samples
@@ -358,3 +377,44 @@ def test_normalisation(name, record_property):
     record_property("fail_fraction", f)
     assert abs(integral - (1 - f)) <= tol, msg
     assert side.get("pdf_on_other_hemisphere", 0.0) == 0.0, msg
+
+
+# ----------------------------------------------------------------------------------------
+# Normalisation with stratified samples: P(fail) to ~1e-5 instead of ~1e-3
+# ----------------------------------------------------------------------------------------
+
+STRAT_CASES = ["cond-ggx-1.0-45", "cond-ggx-1.0-85", "cond-ggx-0.3-85",
+               "cond-beckmann-1.0-45", "cond-beckmann-1.0-85", "cond-beckmann-0.3-85",
+               "cond-beckmann-full-1.0-45", "plastic-beckmann-0.1-85"]
+STRAT_XFAIL = {"cond-beckmann-1.0-45", "cond-beckmann-1.0-85", "cond-beckmann-0.3-85",
+               "plastic-beckmann-0.1-85"}
+
+
+@jax.jit
+def _bsdf_fail_kernel(table, mid, wi, u):
+    _, pdf = B.sample(table.gather(jnp.full(1, mid)), _full(wi, 1), u[0], (u[1], u[2]))
+    return jnp.sum(~((pdf > 0) & jnp.isfinite(pdf)))
+
+
+@pytest.mark.parametrize("name", [
+    pytest.param(k, marks=pytest.mark.xfail(strict=True, reason=BECKMANN_G1))
+    if k in STRAT_XFAIL else k for k in STRAT_CASES])
+def test_normalisation_stratified(name):
+    """As `test_normalisation`, with P(fail) from a jittered m × m grid of the 2D sample
+    (one point per stratum; the failure region has a smooth boundary, so the estimate's
+    error is ~ sqrt(perimeter · m) / m² ≈ 3e-5): `|∫pdf − (1 − f)| ≤ 1.5e-4 + 2 quad err`."""
+    _, _, fine, coarse, _ = _run(name)
+    make, theta = BSDF_CASES[name]
+    table, index = _bsdf_table(_dist(make()))
+    m = 1024
+    rng = np.random.default_rng(zlib.crc32(name.encode()) + 1)
+    i, j = np.meshgrid(np.arange(m), np.arange(m), indexing="ij")
+    u = np.stack([rng.random(m * m), (i.ravel() + rng.random(m * m)) / m,
+                  (j.ravel() + rng.random(m * m)) / m])
+    f = float(_bsdf_fail_kernel(table, index[name], jnp.asarray(_dir(theta)),
+                                jnp.asarray(u))) / (m * m)
+    integral, quad_err = fine.sum(), abs(fine.sum() - coarse.sum())
+    msg = (f"{name}: ∫pdf={integral:.6f}, 1-P(fail)={1 - f:.6f}, "
+           f"ratio={integral / (1 - f):.5f}, quad err {quad_err:.1e}")
+    print(msg)
+    assert abs(integral - (1 - f)) <= 1.5e-4 + 2 * quad_err, msg
