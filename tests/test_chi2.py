@@ -54,8 +54,8 @@ from jaxmis.render import vec as V
 from jaxmis.render.vec import Vec3
 
 N = 1 << 19  # samples per case
-NU, NV = 32, 48  # bins (radial, azimuthal) per domain
-SUB, Q = 2, 4  # quadrature: SUB² sub-cells per bin, Q² Gauss nodes each (coarse: SUB/2)
+NU, NV = 20, 32  # bins per domain (radial or u, azimuthal or v): ~800 samples per bin
+SUB, Q = 4, 4  # quadrature: SUB² sub-cells per bin, Q² Gauss nodes each (coarse: SUB/2)
 ALPHA = 0.01
 
 # ----------------------------------------------------------------------------------------
@@ -344,7 +344,7 @@ BECKMANN_G1 = ("the Beckmann visible-normal pdf D·G1(wi)/(4 cos θi) uses Mitsu
                "approximation of Smith's G1, while the sampler draws the exact visible-normal "
                "distribution (normalised by the exact G1): pdf/true density = "
                "G1_approx/G1_exact ∈ [0.9970, 1.0031]")
-NORM_XFAIL = {"cond-beckmann-1.0-85"}  # where N random samples resolve it
+NORM_XFAIL = {"cond-beckmann-1.0-85", "cond-beckmann-0.05-85"}  # resolved by N samples
 
 
 @pytest.mark.parametrize("name", ALL_CASES)
@@ -385,9 +385,9 @@ def test_normalisation(name, record_property):
 
 STRAT_CASES = ["cond-ggx-1.0-45", "cond-ggx-1.0-85", "cond-ggx-0.3-85",
                "cond-beckmann-1.0-45", "cond-beckmann-1.0-85", "cond-beckmann-0.3-85",
-               "cond-beckmann-full-1.0-45", "plastic-beckmann-0.1-85"]
+               "cond-beckmann-0.05-85", "cond-beckmann-full-1.0-45", "plastic-beckmann-0.1-85"]
 STRAT_XFAIL = {"cond-beckmann-1.0-45", "cond-beckmann-1.0-85", "cond-beckmann-0.3-85",
-               "plastic-beckmann-0.1-85"}
+               "cond-beckmann-0.05-85", "plastic-beckmann-0.1-85"}
 
 
 @jax.jit
