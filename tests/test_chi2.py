@@ -206,9 +206,9 @@ def _bsdf_domain(wi, mat, side):
     th, ph = np.arccos(np.clip(loc[2], -1, 1)), np.arctan2(loc[1], loc[0])
     if mat.kind == B.LAMBERTIAN:
         return C.hemisphere(side, 0.0, 10.0, 0.0, 10.0)
-    a = max(mat.alpha_u, mat.alpha_v)
-    return C.hemisphere(side, th, min(2 * a, 2.0), ph,
-                        min(2 * a / max(np.sin(th), 1e-3), 10.0))
+    # lobe widths ~ 2α (GGX, long tails) or α (Beckmann)
+    a = max(mat.alpha_u, mat.alpha_v) * (2.0 if mat.distribution == B.GGX else 1.0)
+    return C.hemisphere(side, th, min(a, 2.0), ph, min(a / max(np.sin(th), 1e-3), 10.0))
 
 
 @cache
