@@ -172,8 +172,25 @@ class Strategy(abc.ABC):
     def init(self, counts: Counts, batch: tuple[int, ...], channels: int, dtype) -> dict:
         ...
 
-    @abc.abstractmethod
+    @functools.partial(jax.jit, static_argnums=(0, 1))
     def add(self, counts: Counts, state: dict, pdfs: Array, f: Array) -> dict:
+        r"""Add one iteration: `pdfs[..., S, N]`, `f[..., S, C]` (cast to the state's dtype).
+
+        A sample whose own density is zero is a failed one (its technique produced no
+        point): it counts as a sample with $f = 0$ at which only its own technique has a
+        density (any positive value), so that $\sum_i n_i A_{ik} = 1$ and $\sum\alpha = F$
+        hold for techniques that can fail (see `weights.isolate_zero_samples`).
+        """
+        dtype = state["sum"].dtype
+        pdfs, f = jnp.asarray(pdfs, dtype), jnp.asarray(f, dtype)
+        failed = _own(pdfs, technique_index(counts)) == 0
+        f = jnp.where(failed[..., None], 0.0, f)
+        pdfs = _weights.isolate_zero_samples(pdfs, jnp.where(failed, 0.0, 1.0),
+                                             technique_index(counts))
+        return self._add(counts, state, pdfs, f)
+
+    @abc.abstractmethod
+    def _add(self, counts: Counts, state: dict, pdfs: Array, f: Array) -> dict:
         ...
 
     @abc.abstractmethod
@@ -196,8 +213,7 @@ class Heuristic(Strategy):
         return self._base_state(counts, batch, channels, dtype) | {
             "weight": _zeros(batch + (len(counts),), dtype)}
 
-    @functools.partial(jax.jit, static_argnums=(0, 1))
-    def add(self, counts, state, pdfs, f):
+    def _add(self, counts, state, pdfs, f):
         own = _own(self.weights(pdfs, jnp.asarray(counts, pdfs.dtype)), technique_index(counts))
         state = _add_estimate(state, _mis_estimate(counts, pdfs, f, self.weights))
         return state | {"n": state["n"] + 1,
@@ -322,8 +338,7 @@ class Optimal(Strategy):
                 | _solving_state(counts, batch, channels, dtype)
                 | {"f2": _zeros(batch + (channels,), dtype)})
 
-    @functools.partial(jax.jit, static_argnums=(0, 1))
-    def add(self, counts, state, pdfs, f):
+    def _add(self, counts, state, pdfs, f):
         A, b = _system(counts, pdfs, f, self.ab, self.beta)
         state = _add_estimate(state, _mis_estimate(counts, pdfs, f))  # the fallback
         return state | {"n": state["n"] + 1, "A": state["A"] + A, "b": state["b"] + b,
@@ -365,8 +380,7 @@ class OptimalIndependent(Strategy):
                 | _solving_state(counts, batch, channels, dtype)
                 | {"u": _zeros(batch + (n,), dtype), "uu": _zeros(batch + (n, n), dtype)})
 
-    @functools.partial(jax.jit, static_argnums=(0, 1))
-    def add(self, counts, state, pdfs, f):
+    def _add(self, counts, state, pdfs, f):
         A, b = _system(counts, pdfs, f)
         even = (state["n"] % 2 == 0).astype(pdfs.dtype)
         odd = 1 - even
@@ -412,8 +426,7 @@ class OptimalProgressive(Strategy):
                 | _solving_state(counts, batch, channels, dtype)
                 | {"alpha": _zeros(batch + (len(counts), channels), dtype)})
 
-    @functools.partial(jax.jit, static_argnums=(0, 1))
-    def add(self, counts, state, pdfs, f):
+    def _add(self, counts, state, pdfs, f):
         state = _add_estimate(state, _cv_estimate(counts, pdfs, f, state["alpha"]))
         A, b = _system(counts, pdfs, f)
         state = state | {"n": state["n"] + 1, "A": state["A"] + A, "b": state["b"] + b}
@@ -451,8 +464,7 @@ class OptimalTrained(Strategy):
                 | _solving_state(counts, batch, channels, dtype)
                 | {"alpha": _zeros(batch + (len(counts), channels), dtype)})
 
-    @functools.partial(jax.jit, static_argnums=(0, 1))
-    def add(self, counts, state, pdfs, f):
+    def _add(self, counts, state, pdfs, f):
         def training(state):
             A, b = _system(counts, pdfs, f)
             state = state | {"A": state["A"] + A, "b": state["b"] + b}
@@ -508,8 +520,7 @@ class Fan(Strategy):
         return self._base_state(counts, batch, channels, dtype) | {
             "gram": _zeros(batch + (n, n), dtype), "rhs": _zeros(batch + (n, channels), dtype)}
 
-    @functools.partial(jax.jit, static_argnums=(0, 1))
-    def add(self, counts, state, pdfs, f):
+    def _add(self, counts, state, pdfs, f):
         batch_counts = tuple(c * self.batch for c in counts)
         gram, rhs = fan_system(pdfs, f, batch_counts)
         state = state | {"n": state["n"] + 1, "gram": state["gram"] + gram,
