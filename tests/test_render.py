@@ -260,21 +260,20 @@ def _grad_scene(alpha, radiance):
 
 @pytest.fixture(scope="module")
 def grad_setup():
-    # the key of pass 0, tile 0 of render(..., seed=7)
-    key = jax.random.fold_in(jax.random.fold_in(jax.random.key(7), 0), 0)
+    seed = 7  # pass 0 of render(..., seed=7)
     pixels = jnp.arange(GRAD_PIXELS)
     weights = jax.random.uniform(jax.random.key(11), (GRAD_PIXELS, 3), jnp.float64)
 
     def full_pass(alpha, radiance):
         """A full pass (tracing included) of the rebuilt scene with the same key."""
         p = prepare(_grad_scene(alpha, radiance), GRAD_CFG, dtype=jnp.float64)
-        sh, ev, _ = trace_pass(p, p.arrays, pixels, key, {"embree": 0.0, "jax": 0.0})
+        sh, ev, _ = trace_pass(p, p.arrays, pixels, seed, 0, {})
         strategy = Strategy("power", len(p.techniques))
         est = strategy.add_pass(strategy.init(GRAD_PIXELS, jnp.float64), ev.pdfs, ev.f, 0)
         return est["sum"] + jnp.stack(sh.emission, -1)
 
     prep = prepare(_grad_scene(GRAD_ALPHA, GRAD_RADIANCE), GRAD_CFG, dtype=jnp.float64)
-    fn = fixed_intersection_estimate(prep, pixels, key)
+    fn = fixed_intersection_estimate(prep, pixels, seed)
 
     def with_params(alpha, radiance_scale):
         a = prep.arrays
@@ -343,7 +342,7 @@ def no_work(monkeypatch):
     """Fail if a render pass starts: errors must come before any work."""
     def trap(*a, **k):
         raise AssertionError("a render pass started before the input was rejected")
-    monkeypatch.setattr(R, "trace_pass", trap)
+    monkeypatch.setattr(R, "Pipeline", trap)
 
 
 NO_LIGHTS = Scene("dark", H.sensor(), (H.plane(),))

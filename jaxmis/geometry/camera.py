@@ -19,7 +19,7 @@ from jaxtyping import Array, ArrayLike, Float, Int
 
 from .transform import identity, look_at, matrix
 
-__all__ = ["PerspectiveCamera"]
+__all__ = ["PerspectiveCamera", "pixel_rays"]
 
 _FOV_AXES = ("x", "y", "diagonal", "smaller", "larger")
 
@@ -95,6 +95,12 @@ class PerspectiveCamera:
         tan_half = jnp.array([tan_x, tan_x * self.height / self.width], film.dtype)
         return _film_rays(film, jnp.asarray(self.to_world, film.dtype), tan_half)
 
+    def kernel_params(self, dtype) -> tuple[Array, Array]:
+        """`(to_world, tan_half)` arrays for [`pixel_rays`][] inside a jitted kernel."""
+        tan_x = math.tan(math.radians(self.x_fov) / 2)
+        return (jnp.asarray(self.to_world, dtype),
+                jnp.array([tan_x, tan_x * self.height / self.width], dtype))
+
     def generate_rays(
         self, pixel_index: Int[ArrayLike, " K"], jitter: Float[ArrayLike, "K 2"]
     ) -> tuple[Float[Array, "K 3"], Float[Array, "K 3"]]:
@@ -124,3 +130,18 @@ def _film_rays(film, to_world, tan_half):
     inv = 1 / jnp.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
     dirs = jnp.stack([c * inv for c in d], -1)
     return jnp.broadcast_to(to_world[:3, 3], dirs.shape), dirs
+
+
+def pixel_rays(width: int, height: int, params, pixel, jitter_x, jitter_y):
+    """`generate_rays` per component, for use inside kernels: `params` from
+    `PerspectiveCamera.kernel_params`; returns `(origin, direction)` as `(x, y, z)` tuples of
+    arrays shaped like `pixel` (the same arithmetic, so the same rays)."""
+    to_world, tan_half = params
+    col = (pixel % width).astype(jitter_x.dtype)
+    row = (pixel // width).astype(jitter_x.dtype)
+    x = (1 - 2 * ((col + jitter_x) / width)) * tan_half[0]
+    y = (1 - 2 * ((row + jitter_y) / height)) * tan_half[1]
+    d = [to_world[i, 0] * x + to_world[i, 1] * y + to_world[i, 2] for i in range(3)]
+    inv = 1 / jnp.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+    origin = tuple(jnp.broadcast_to(to_world[i, 3], x.shape) for i in range(3))
+    return origin, tuple(c * inv for c in d)

@@ -63,6 +63,7 @@ class RayTracer:
         self.chunk_size = int(chunk_size)
         self.num_triangles, self.num_spheres = self.mesh.num_faces, len(self.spheres)
         self._face_normals = self.mesh.face_normals()
+        self._pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
         self._scene = None
         if self.num_triangles:
             self._scene = rtcore_scene.EmbreeScene()
@@ -86,12 +87,11 @@ class RayTracer:
 
     def _map(self, fn, n: int) -> None:
         starts = range(0, n, self.chunk_size)
-        if self.threads == 1 or n <= self.chunk_size:
+        if self._pool is None or n <= self.chunk_size:
             for s in starts:
                 fn(slice(s, min(s + self.chunk_size, n)))
             return
-        with ThreadPoolExecutor(self.threads) as pool:
-            list(pool.map(lambda s: fn(slice(s, min(s + self.chunk_size, n))), starts))
+        list(self._pool.map(lambda s: fn(slice(s, min(s + self.chunk_size, n))), starts))
 
     @staticmethod
     def _rays(origins, dirs):
@@ -151,6 +151,48 @@ class RayTracer:
                 out[sl] = res != -1
             if self.num_spheres:
                 out[sl] |= spheres_closest_hit(self.spheres, o[sl], d[sl], tmax[sl])[1] >= 0
+
+        self._map(work, len(o))
+        return out
+
+    def triangle_hits(
+        self, origins: Float[np.ndarray, "N 3"], dirs: Float[np.ndarray, "N 3"], *,
+        with_t: bool = True,
+    ) -> tuple[Int[np.ndarray, " N"], Float[np.ndarray, " N"] | None]:
+        """Closest triangle hits only (spheres are the caller's, e.g. inside a kernel):
+        `(prim, t)`, float32 `t` (`inf` on a miss) only if `with_t`. Arrays are used as given
+        when float32 and C-contiguous (read-only is fine), else converted."""
+        o, d = (np.ascontiguousarray(a, np.float32) for a in self._rays(origins, dirs))
+        prim = np.full(len(o), -1, np.int32)
+        t = np.full(len(o), np.inf, np.float32) if with_t else None
+        if self._scene is None:
+            return prim, t
+
+        def work(sl):
+            if not with_t:
+                prim[sl] = self._scene.run(o[sl], d[sl], output=0)
+                return
+            res = self._scene.run(o[sl], d[sl], output=1)
+            prim[sl] = res["primID"]
+            t[sl] = np.where(res["geomID"] >= 0, res["tfar"], np.inf)
+
+        self._map(work, len(o))
+        return prim, t
+
+    def triangles_occluded(
+        self, origins: Float[np.ndarray, "N 3"], dirs: Float[np.ndarray, "N 3"],
+        tmax: Float[np.ndarray, " N"],
+    ) -> Bool[np.ndarray, " N"]:
+        """Occlusion by triangles only, `0 < t < tmax`; arrays as in `triangle_hits`."""
+        o, d = (np.ascontiguousarray(a, np.float32) for a in self._rays(origins, dirs))
+        far = np.minimum(np.asarray(tmax, np.float32), np.finfo(np.float32).max)  # a copy:
+        out = np.zeros(len(o), bool)  # embreex overwrites `dists`
+        if self._scene is None:
+            return out
+
+        def work(sl):
+            out[sl] = self._scene.run(o[sl], d[sl], query="OCCLUDED", output=0,
+                                      dists=far[sl]) != -1
 
         self._map(work, len(o))
         return out

@@ -169,7 +169,8 @@ def _emission(scene: SceneArrays, techniques, light, w: Vec3, y: Vec3, valid) ->
 
 def shade(scene: SceneArrays, techniques: TechniqueSet, origins: Vec3, dirs: Vec3,
           prim, u) -> Shading:
-    """Camera hits and one sampled direction per technique slot; `u` is `[K, 3 S]`."""
+    """Camera hits and one sampled direction per technique slot; `u` holds `3 S` arrays `[K]`
+    (`u[3 s + i]`: slot `s`'s `i`-th random number)."""
     valid, x, n = _surface(scene, prim, origins, dirs)
     w_cam = V.neg(dirs)
     emission = _emission(scene, techniques, _prim_lookup(scene.prim_light, prim), dirs, x, valid)
@@ -180,7 +181,7 @@ def shade(scene: SceneArrays, techniques: TechniqueSet, origins: Vec3, dirs: Vec
     zero = jnp.zeros_like(x.x)
     directions, light, points, dists, oks = [], [], [], [], []
     for s, (name, bound) in enumerate(zip(techniques.names, techniques.lights)):
-        u0, u1, u2 = (u[:, RANDOMS_PER_SLOT * s + i] for i in range(RANDOMS_PER_SLOT))
+        u0, u1, u2 = (u[RANDOMS_PER_SLOT * s + i] for i in range(RANDOMS_PER_SLOT))
         if name == BSDF:
             wo, pdf = B.sample(material, wi, u0, (u1, u2))
             directions.append(to_world(frame, wo))

@@ -1,12 +1,13 @@
-"""The render driver: tiles, passes, Embree queries between jitted kernels, outputs.
+"""The render driver: configuration, the pass loop feeding the strategy, outputs.
 
 `render(scene, config)` checks everything before any work starts, then runs passes over
 fixed-size pixel tiles (each kernel compiles once; memory stays bounded by the tile size),
-one sample of each technique per pixel per pass, and hands the samples to the strategy.
+one sample of each technique per pixel per pass, and hands the samples to the strategy. The
+passes come from `passes.Pipeline` (kernels, Embree, several tiles in flight); scenes are
+turned into kernel arrays and a tracer by `prepare.prepare`.
 """
 
 import dataclasses
-import functools
 import os
 import time
 from typing import NamedTuple
@@ -16,22 +17,14 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm import tqdm
 
-from ..geometry import PerspectiveCamera, RayTracer, Spheres, merge
-from . import bsdf as B
-from . import lights as L
-from .integrator import (
-    BSDF,
-    RANDOMS_PER_SLOT,
-    SceneArrays,
-    TechniqueSet,
-    _v3,
-    evaluate,
-    rays_of,
-    shade,
-    stack_evaluation,
-)
+from .integrator import SceneArrays, evaluate, shade, stack_evaluation
+from .passes import Pipeline, pass_samples, trace_pass
+from .prepare import PreparedScene, prepare
 from .scene import Scene
 from .strategies import Strategy
+
+__all__ = ["PreparedScene", "RenderConfig", "RenderResult", "fixed_intersection_estimate",
+           "prepare", "render", "trace_pass"]
 
 MEMORY_FRACTION = 0.5  # of physical memory that buffers may take
 
@@ -58,89 +51,13 @@ class RenderConfig:
     ridge: float = 1.0
     layers: bool = False
     threads: int | None = None
+    intersect: str = "auto"  # 'kernel' (small scenes), 'embree' or 'auto' (by triangle count)
 
 
 class RenderResult(NamedTuple):
     image: np.ndarray  # [H, W, 3] float32
     layers: dict  # name -> [H, W, ...] float32
     stats: dict  # JSON-ready metadata: timings, spp, samples/s, non-finite samples
-
-
-@dataclasses.dataclass(frozen=True)
-class PreparedScene:
-    """A scene turned into a tracer, kernel arrays and a camera."""
-
-    tracer: RayTracer
-    arrays: SceneArrays
-    camera: PerspectiveCamera
-    techniques: TechniqueSet
-
-
-def _lights_of(shape) -> list:
-    """The light descriptions of one emitting shape (a mesh gives one per triangle)."""
-    radiance = shape.emitter.radiance
-    if shape.sphere is not None:
-        return [L.sphere(shape.sphere[0], shape.sphere[1], radiance)]
-    v = shape.mesh.vertices
-    if shape.rectangle:
-        e1, e2 = v[1] - v[0], v[3] - v[0]
-        a, b, c = v[shape.mesh.faces[0]]
-        if np.dot(np.cross(b - a, c - a), np.cross(e1, e2)) < 0:  # flipped winding
-            e1, e2 = e2, e1
-        return [L.rectangle(v[0], e1, e2, radiance)]
-    return [L.triangle(*tri, radiance) for tri in v[shape.mesh.faces]]
-
-
-def prepare(scene: Scene, config: RenderConfig, dtype=jnp.float32) -> PreparedScene:
-    """Build the tracer and kernel arrays; raises on anything the render could not honour."""
-    if scene.point_lights:
-        raise ValueError(f"scene {scene.name!r}: point lights are not supported by the "
-                         "renderer (area lights only)")
-    if not scene.emitters:
-        raise ValueError(f"scene {scene.name!r} has no lights (no shape with an emitter)")
-    meshes = [s for s in scene.shapes if s.mesh is not None]
-    spheres = [s for s in scene.shapes if s.sphere is not None]
-    materials = list(dict.fromkeys(s.material for s in scene.shapes))
-    material_id = {m: i for i, m in enumerate(materials)}
-    merged, source = merge([s.mesh for s in meshes]) if meshes else (None, np.zeros(0, int))
-    sph = Spheres(np.array([s.sphere[0] for s in spheres]).reshape(-1, 3),
-                  np.array([s.sphere[1] for s in spheres], float))
-    tracer = RayTracer(merged, sph, threads=config.threads, chunk_size=1 << 14)
-    num_tri = tracer.num_triangles
-    prim_material = np.concatenate([
-        np.array([material_id[meshes[k].material] for k in source], np.int32),
-        np.array([material_id[s.material] for s in spheres], np.int32)])
-    prim_light = np.full(num_tri + len(spheres), -1, np.int32)
-    light_list = []
-    for k, shape in enumerate(meshes):  # shapes by position: equal shapes may repeat
-        if shape.emitter is not None:
-            faces = np.flatnonzero(source == k)
-            prim_light[faces] = len(light_list) + (0 if shape.rectangle else np.arange(len(faces)))
-            light_list += _lights_of(shape)
-    for k, shape in enumerate(spheres):
-        if shape.emitter is not None:
-            prim_light[num_tri + k] = len(light_list)
-            light_list += _lights_of(shape)
-    table = L.LightTable.from_list(light_list, dtype=dtype)
-    techniques = TechniqueSet.build(config.techniques, config.light_selection,
-                                    [light.kind for light in light_list])
-    if "parallel" in techniques.names and spheres and any(s.emitter for s in spheres):
-        raise ValueError("technique 'parallel' does not apply to sphere lights (it projects "
-                         "polygonal lights only); use 'spherical' or 'area' for this scene")
-    selection = L.selection_pmf(table, "uniform" if config.light_selection == "all"
-                                else config.light_selection)
-    mesh_v = merged.vertices if merged is not None else np.zeros((0, 3))
-    mesh_f = merged.faces if merged is not None else np.zeros((0, 3), np.int32)
-    arrays = SceneArrays(
-        vertices=jnp.asarray(mesh_v, dtype), faces=jnp.asarray(mesh_f, jnp.int32),
-        centers=jnp.asarray(sph.centers, dtype), radii=jnp.asarray(sph.radii, dtype),
-        prim_material=jnp.asarray(prim_material), prim_light=jnp.asarray(prim_light),
-        materials=B.MaterialTable.from_list(materials, dtype=dtype).params,
-        lights=table.params, selection=selection)
-    width, height = config.resolution or (scene.sensor.width, scene.sensor.height)
-    camera = PerspectiveCamera(width, height, scene.sensor.fov, scene.sensor.fov_axis,
-                               scene.sensor.to_world)
-    return PreparedScene(tracer, arrays, camera, techniques)
 
 
 def _check_memory(pixels: int, techniques: int, layers: bool) -> None:
@@ -151,66 +68,6 @@ def _check_memory(pixels: int, techniques: int, layers: bool) -> None:
         raise ValueError(f"resolution: the image buffers would need {need / 2**30:.1f} GiB, "
                          f"more than {MEMORY_FRACTION:.0%} of this machine's "
                          f"{total / 2**30:.1f} GiB")
-
-
-@functools.partial(jax.jit, static_argnames=("techniques", "eps"))
-def _shade_and_rays(arrays, o, d, prim, key, *, techniques, eps):
-    u = jax.random.uniform(key, (o.shape[0], RANDOMS_PER_SLOT * len(techniques)), o.dtype)
-    sh = shade(arrays, techniques, _v3(o), _v3(d), prim, u)
-    return sh, rays_of(sh, techniques, eps)
-
-
-@functools.partial(jax.jit, static_argnames=("techniques", "eps"))
-def _evaluate(arrays, sh, hit_prim, visible, *, techniques, eps):
-    return evaluate(arrays, techniques, sh, hit_prim, visible, eps)
-
-
-_stack_evaluation = jax.jit(stack_evaluation)
-
-
-def trace_pass(p: PreparedScene, arrays: SceneArrays, pixels, key, timing: dict):
-    """One pass over the pixels `pixels` (a tile): (Shading, Evaluation, tracing results).
-
-    `arrays` may differ from `p.arrays` in value (not structure): the tracing uses `p`'s
-    geometry, the kernels `arrays`, as for derivatives at fixed intersections.
-    """
-    tech, tile, eps = p.techniques, pixels.shape[0], p.tracer.epsilon
-    k_cam, k_shade = jax.random.split(key)
-    start = time.perf_counter()
-    jitter = jax.random.uniform(k_cam, (tile, 2), arrays.radii.dtype)
-    o, d = p.camera.generate_rays(pixels, jitter)
-    o, d = np.asarray(o), np.asarray(d)
-    timing["jax"] += time.perf_counter() - start
-    start = time.perf_counter()
-    prim = p.tracer.closest_hit(o, d).prim
-    timing["embree"] += time.perf_counter() - start
-    start = time.perf_counter()
-    sh, rays = _shade_and_rays(arrays, jnp.asarray(o), jnp.asarray(d), jnp.asarray(prim),
-                               k_shade, techniques=tech, eps=eps)
-    ro = np.stack([np.stack([np.asarray(c) for c in r[0]], -1) for r in rays])  # [S, K, 3]
-    rd = np.stack([np.stack([np.asarray(c) for c in r[1]], -1) for r in rays])
-    rt = np.stack([np.asarray(r[2]) for r in rays])
-    timing["jax"] += time.perf_counter() - start
-    start = time.perf_counter()
-    slots = len(tech)
-    hit_prim = np.full((slots, tile), -1, np.int32)
-    visible = np.zeros((slots, tile), bool)
-    bsdf = [s for s, n in enumerate(tech.names) if n == BSDF]
-    light = [s for s, n in enumerate(tech.names) if n != BSDF]
-    if bsdf:
-        hit_prim[bsdf] = p.tracer.closest_hit(
-            ro[bsdf].reshape(-1, 3), rd[bsdf].reshape(-1, 3)).prim.reshape(len(bsdf), tile)
-    if light:
-        blocked = p.tracer.occluded(ro[light].reshape(-1, 3), rd[light].reshape(-1, 3),
-                                    rt[light].reshape(-1))
-        visible[light] = ~blocked.reshape(len(light), tile)
-    timing["embree"] += time.perf_counter() - start
-    start = time.perf_counter()
-    ev = _stack_evaluation(_evaluate(arrays, sh, jnp.asarray(hit_prim), jnp.asarray(visible),
-                                     techniques=tech, eps=eps))
-    jax.block_until_ready(ev)
-    timing["jax"] += time.perf_counter() - start
-    return sh, ev, (prim, hit_prim, visible)
 
 
 def strategy_of(config: RenderConfig, num_techniques: int, technique_names) -> Strategy:
@@ -238,24 +95,23 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True) -> Rend
     cam = prepared.camera
     pixels_total = cam.num_pixels
     _check_memory(pixels_total, len(tech), config.layers)
-    tile = min(config.tile_pixels, pixels_total)
-    n_tiles = -(-pixels_total // tile)
+    pipeline = Pipeline(prepared, config.seed, config.tile_pixels,
+                        total_passes=spp if config.time_budget is None else None)
+    tile, n_tiles = pipeline.tile, pipeline.n_tiles
     dtype = prepared.arrays.radii.dtype
     states = [strategy.init(tile, dtype) for _ in range(n_tiles)]
-    emission = np.zeros((n_tiles * tile, 3), np.float64)
-    bad = 0
-    timing = {"embree": 0.0, "jax": 0.0, "strategy": 0.0}
-    base = jax.random.key(config.seed)
+    emission = [jnp.zeros((tile, 3), dtype) for _ in range(n_tiles)]
+    bad = []
+    timing = {"strategy": 0.0}
     # Compile every kernel on a discarded pass first, so timings and time budgets measure
     # rendering only.
     compile_start = time.perf_counter()
-    warm = {k: 0.0 for k in timing}
-    pixels0 = jnp.asarray(np.minimum(np.arange(tile), pixels_total - 1), jnp.int32)
-    warm_key = jax.random.fold_in(base, 2**32 - 1)
-    _, ev, _ = trace_pass(prepared, prepared.arrays, pixels0, warm_key, warm)
-    warm_state = strategy.add_pass(states[0], ev.pdfs, ev.f, 0)
+    warm = pipeline.warm_up()
+    warm_state = strategy.add_pass(states[0], warm.evaluation.pdfs, warm.evaluation.f, 0)
     warm_passes = 2 * strategy.fan_batch * strategy.train_passes  # valid for every strategy
-    jax.block_until_ready(strategy.finalize(warm_state, warm_passes))
+    jax.block_until_ready((strategy.finalize(warm_state, warm_passes),
+                           _add(emission[0], warm.emission)))
+    pipeline.timing = {k: 0.0 for k in pipeline.timing}
     compile_seconds = time.perf_counter() - compile_start
     granule = strategy.fan_batch if strategy.name == "fan" else 1
     start = time.perf_counter()
@@ -266,25 +122,27 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True) -> Rend
         if config.time_budget is None:
             if passes >= spp:
                 break
+            count = spp
         elif (time.perf_counter() - start >= config.time_budget and passes % granule == 0
               and passes > (strategy.train_passes if strategy.name == "optimal-trained" else 1)):
             break
-        key = jax.random.fold_in(base, passes)
-        for t in range(n_tiles):
-            pixels = np.minimum(np.arange(t * tile, (t + 1) * tile), pixels_total - 1)
-            sh, ev, _ = trace_pass(prepared, prepared.arrays, jnp.asarray(pixels, jnp.int32),
-                                   jax.random.fold_in(key, t), timing)
+        else:
+            count = pipeline.passes_per_call
+        for res in pipeline.run(passes, count):
+            t, ev = res.tile, res.evaluation
             s0 = time.perf_counter()
-            states[t] = strategy.add_pass(states[t], ev.pdfs, ev.f, passes)
+            states[t] = strategy.add_pass(states[t], ev.pdfs, ev.f, res.pass_index)
             jax.block_until_ready(states[t])
             timing["strategy"] += time.perf_counter() - s0
-            emission[t * tile:(t + 1) * tile] += np.stack(sh.emission, -1)
-            bad += int(ev.bad.sum())
-        passes += 1
-        elapsed = time.perf_counter() - start
-        bar.update(1)
-        bar.set_postfix(Msamples_s=f"{passes * pixels_total / elapsed / 1e6:.2f}")
+            emission[t] = _add(emission[t], res.emission)
+            bad.append(res.bad)
+            if t == n_tiles - 1:
+                bar.update(1)
+                rate = (res.pass_index + 1) * pixels_total / (time.perf_counter() - start)
+                bar.set_postfix(Msamples_s=f"{rate / 1e6:.2f}")
+        passes += count
     bar.close()
+    bad = int(sum(int(b) for b in bad))
     s0 = time.perf_counter()
     images, layer_parts = [], []
     for state in states:
@@ -293,6 +151,7 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True) -> Rend
         layer_parts.append({k: np.asarray(v) for k, v in layers.items()} if config.layers else {})
     timing["strategy"] += time.perf_counter() - s0
     wall = time.perf_counter() - start
+    emission = np.concatenate([np.asarray(e, np.float64) for e in emission])
     image = (np.concatenate(images)[:pixels_total] + emission[:pixels_total] / passes)
     image = image.reshape(cam.height, cam.width, 3).astype(np.float32)
     layers = {k: np.concatenate([lp[k] for lp in layer_parts])[:pixels_total].reshape(
@@ -304,7 +163,9 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True) -> Rend
         "light_selection": config.light_selection, "spp": passes, "seed": config.seed,
         "resolution": [cam.width, cam.height], "wall_seconds": wall,
         "samples_per_second": passes * pixels_total / wall,
-        "phase_seconds": timing, "compile_seconds": compile_seconds,
+        "phase_seconds": {**pipeline.timing, **timing}, "compile_seconds": compile_seconds,
+        "intersection": "kernel" if prepared.in_kernel else "embree",
+        "passes_per_call": pipeline.passes_per_call,
         "nonfinite_samples": bad,
         "config": dataclasses.asdict(config),
     }
@@ -313,31 +174,32 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True) -> Rend
     return RenderResult(image, layers, stats)
 
 
-def fixed_intersection_estimate(prepared: PreparedScene, pixels, key, *, beta: float = 2.0):
+_add = jax.jit(jnp.add)
+
+
+def fixed_intersection_estimate(prepared: PreparedScene, pixels, seed: int, pass_index: int = 0,
+                                *, beta: float = 2.0):
     """One pass's per-pixel power-heuristic estimate as a function of the scene arrays.
 
-    Traces the pass once with `prepared.arrays` and returns `fn(arrays) -> [K, 3]`, which
-    recomputes camera hits, sampled directions, light points, integrand and densities in JAX
-    with the intersections (which primitive each ray hits, which light samples are occluded)
-    held fixed: differentiable with respect to materials, lights and geometry. Finite
-    differences of full renders with the same `key` (common random numbers) converge to its
-    derivatives.
+    Traces pass `pass_index` of a render with seed `seed` over `pixels` once with
+    `prepared.arrays` and returns `fn(arrays) -> [K, 3]`, which recomputes camera hits,
+    sampled directions, light points, integrand and densities in JAX with the intersections
+    (which primitive each ray hits, which light samples are occluded) held fixed:
+    differentiable with respect to materials, lights and geometry. Finite differences of full
+    renders with the same seed (common random numbers) converge to its derivatives.
     """
     tech, eps = prepared.techniques, prepared.tracer.epsilon
     pixels = jnp.asarray(pixels, jnp.int32)
-    timing = {"embree": 0.0, "jax": 0.0}
-    _, _, (prim, hit_prim, visible) = trace_pass(prepared, prepared.arrays, pixels, key, timing)
-    k_cam, k_shade = jax.random.split(key)
+    _, _, (prim, hit_prim, visible) = trace_pass(prepared, prepared.arrays, pixels, seed,
+                                                 pass_index, {})
     strategy = Strategy("power", len(tech), beta=beta)
 
     def estimate(arrays: SceneArrays):
-        jitter = jax.random.uniform(k_cam, (pixels.shape[0], 2), arrays.radii.dtype)
-        o, d = prepared.camera.generate_rays(pixels, jitter)
-        sh, _ = _shade_and_rays(arrays, o, d, jnp.asarray(prim), k_shade, techniques=tech,
-                                eps=eps)
+        o, d, u = pass_samples(prepared, arrays, pixels, seed, pass_index)
+        sh = shade(arrays, tech, o, d, jnp.asarray(prim), u)
         ev = stack_evaluation(evaluate(arrays, tech, sh, jnp.asarray(hit_prim),
                                        jnp.asarray(visible), eps))
-        state = strategy.add_pass(strategy.init(pixels.shape[0], o.dtype), ev.pdfs, ev.f, 0)
+        state = strategy.add_pass(strategy.init(pixels.shape[0], o.x.dtype), ev.pdfs, ev.f, 0)
         return state["sum"] + jnp.stack(sh.emission, -1)
 
     return estimate

@@ -1,0 +1,328 @@
+"""The pass pipeline: work items of (tile, passes), their kernels and Embree queries.
+
+A work item is one tile of pixels for `npasses` consecutive passes (a small film takes many
+passes per kernel call, so per-call costs are shared). Each sample's random numbers come from
+(seed, pass, pixel, dimension) alone (`rng`), so images do not depend on tiling or threads.
+
+Two ways through an item:
+
+- in-kernel (`PreparedScene.in_kernel`, scenes of a few dozen primitives): one jitted kernel
+  makes the camera rays, intersects them and the technique rays by looping over the
+  primitives, shades and evaluates: no host round trip.
+- Embree: a kernel emits the camera rays as the contiguous float32 arrays Embree takes;
+  Embree finds triangle hits; the shading kernel adds sphere hits (intersected in the
+  kernel), samples and emits the technique rays; Embree traces them; the evaluation kernel
+  adds sphere hits and occlusion. Several items are in flight on worker threads (Embree and
+  XLA both release the GIL, and XLA runs a kernel on one core), so Embree overlaps kernels.
+
+`Pipeline.run` yields one `PassResult` per finished (tile, pass), in pass order per tile.
+"""
+
+import collections
+import functools
+import time
+from concurrent.futures import ThreadPoolExecutor
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..geometry.camera import pixel_rays
+from ..geometry.inkernel import closest_hits, triangle_rows
+from .integrator import (
+    BSDF,
+    RANDOMS_PER_SLOT,
+    Evaluation,
+    SceneArrays,
+    TechniqueSet,
+    evaluate,
+    rays_of,
+    shade,
+    stack_evaluation,
+)
+from .prepare import PreparedScene
+from .rng import seed_word, uniforms
+from .vec import Vec3
+
+CAMERA_DIMS = 2  # random dimensions 0, 1: the pixel jitter; then 3 per technique slot
+IN_FLIGHT = 2  # work items traced concurrently on the Embree path
+
+
+class Static(NamedTuple):
+    """The static (compile-time) part of a kernel call."""
+
+    techniques: TechniqueSet
+    eps: float
+    width: int
+    height: int
+    npasses: int
+
+
+class PassResult(NamedTuple):
+    tile: int
+    pass_index: int
+    evaluation: Evaluation  # [K, S, 3], [K, S, N], [K]
+    emission: jax.Array  # [K, 3] directly visible emission
+    bad: jax.Array  # scalar: samples dropped as non-finite
+
+
+def _samples(cam, seed, pass0, pixels, st: Static):
+    """Camera rays and slot random numbers for `st.npasses` passes over `pixels` (pass-major)."""
+    npix = pixels.shape[0]
+    pixel = jnp.tile(pixels, st.npasses)
+    pass_index = pass0 + jnp.repeat(jnp.arange(st.npasses, dtype=jnp.int32), npix)
+    dims = CAMERA_DIMS + RANDOMS_PER_SLOT * len(st.techniques)
+    u = uniforms(seed, pass_index, pixel, dims, cam[0].dtype)
+    o, d = pixel_rays(st.width, st.height, cam, pixel, u[0], u[1])
+    return Vec3(*o), Vec3(*d), u[CAMERA_DIMS:]
+
+
+# The in-kernel path runs as separate jitted stages, dispatched asynchronously (no host round
+# trip): fused into one computation, XLA's CPU fusion recomputes each stage's shared work in
+# every consumer (measured 2-3x slower, and 10x the compile time).
+@functools.partial(jax.jit, static_argnames="st")
+def _camera_hits(arrays: SceneArrays, cam, seed, pass0, pixels, *, st: Static):
+    o, d, _ = _samples(cam, seed, pass0, pixels, st)
+    rows = triangle_rows(arrays.vertices, arrays.faces)
+    inf = jnp.full(o.x.shape, jnp.inf, o.x.dtype)
+    return closest_hits(rows, arrays.centers, arrays.radii, [(o, d, inf, None)])[0][1]
+
+
+@functools.partial(jax.jit, static_argnames="st")
+def _shade(arrays: SceneArrays, cam, seed, pass0, pixels, prim, *, st: Static):
+    o, d, u = _samples(cam, seed, pass0, pixels, st)
+    return shade(arrays, st.techniques, o, d, prim, u)
+
+
+@functools.partial(jax.jit, static_argnames="st")
+def _technique_hits(arrays: SceneArrays, sh, *, st: Static):
+    """In-kernel hits of the technique rays: `(hit_prim, visible)`, `[S, K]` each."""
+    rays = rays_of(sh, st.techniques, st.eps)
+    hits = closest_hits(triangle_rows(arrays.vertices, arrays.faces), arrays.centers,
+                        arrays.radii, [(o, d, tmax, None) for o, d, tmax in rays])
+    return jnp.stack([p for _, p in hits]), jnp.stack([p < 0 for _, p in hits])
+
+
+@functools.partial(jax.jit, static_argnames="st")
+def _evaluate(arrays: SceneArrays, sh, hit_prim, visible, *, st: Static):
+    return evaluate(arrays, st.techniques, sh, hit_prim, visible, st.eps)
+
+
+def _in_kernel_pass(arrays: SceneArrays, cam, seed, pass0, pixels, st: Static):
+    """`(parts, sh, prim, hit_prim, visible)` of one item, all on the device."""
+    prim = _camera_hits(arrays, cam, seed, pass0, pixels, st=st)
+    sh = _shade(arrays, cam, seed, pass0, pixels, prim, st=st)
+    hit_prim, visible = _technique_hits(arrays, sh, st=st)
+    return _evaluate(arrays, sh, hit_prim, visible, st=st), sh, prim, hit_prim, visible
+
+
+@functools.partial(jax.jit, static_argnames="st")
+def _camera_rays(cam, seed, pass0, pixels, *, st: Static):
+    o, d, _ = _samples(cam, seed, pass0, pixels, st)
+    return tuple(jnp.stack(v, -1).astype(jnp.float32) for v in (o, d))
+
+
+@functools.partial(jax.jit, static_argnames="st")
+def _shade_rays(arrays: SceneArrays, cam, seed, pass0, pixels, tri_prim, tri_t, *, st: Static):
+    """Shading from Embree's camera triangle hits plus in-kernel sphere hits; the technique
+    rays stacked `[S, K, 3]` float32 for Embree."""
+    o, d, u = _samples(cam, seed, pass0, pixels, st)
+    t = tri_t.astype(o.x.dtype)
+    [(_, prim)] = closest_hits(None, arrays.centers, arrays.radii, [(o, d, t, tri_prim)],
+                               num_triangles=arrays.faces.shape[0])
+    sh = shade(arrays, st.techniques, o, d, prim, u)
+    rays = jax.lax.optimization_barrier(rays_of(sh, st.techniques, st.eps))
+    ro, rd, rt = (jnp.stack([jnp.stack(r[i], -1) if i < 2 else r[i] for r in rays])
+                  .astype(jnp.float32) for i in range(3))
+    return sh, prim, ro, rd, rt
+
+
+@functools.partial(jax.jit, static_argnames=("st", "full"))
+def _evaluate_embree(arrays: SceneArrays, sh, tri_prim, tri_t, tri_blocked, *, st: Static,
+                     full=False):
+    """Evaluation from Embree's technique-ray triangle hits (`[S, K]`) plus sphere hits."""
+    rays = rays_of(sh, st.techniques, st.eps)
+    queries = [(o, d, tri_t[s].astype(o.x.dtype), tri_prim[s]) if name == BSDF
+               else (o, d, tmax, jnp.where(tri_blocked[s], 0, -1))
+               for s, ((o, d, tmax), name) in enumerate(zip(rays, st.techniques.names))]
+    hits = closest_hits(None, arrays.centers, arrays.radii, queries,
+                        num_triangles=arrays.faces.shape[0])
+    hit_prim = tuple(p for _, p in hits)
+    visible = tuple(p < 0 for _, p in hits)
+    parts = evaluate(arrays, st.techniques, sh, hit_prim, visible, st.eps)
+    if full:
+        return parts, jnp.stack(hit_prim), jnp.stack(visible)
+    return parts
+
+
+@functools.partial(jax.jit, static_argnames="npasses")
+def _finish(parts, emission, *, npasses: int):
+    """Stacked evaluations, emission and dropped-sample counts, one per pass."""
+    ev = stack_evaluation(parts)
+    per_pass = lambda a: tuple(a.reshape(npasses, -1, *a.shape[1:]))  # noqa: E731
+    bad = per_pass(ev.bad)
+    return (tuple(Evaluation(*x) for x in zip(per_pass(ev.f), per_pass(ev.pdfs), bad)),
+            per_pass(jnp.stack(emission, -1)), tuple(jnp.sum(b) for b in bad))
+
+
+def _static(p: PreparedScene, npasses: int) -> Static:
+    return Static(p.techniques, p.tracer.epsilon, p.camera.width, p.camera.height, npasses)
+
+
+def _trace_embree(p: PreparedScene, arrays, cam, seed, pass0, pixels, st: Static, timing: dict,
+                  *, full=False):
+    """One item through Embree: `(parts, sh, prim, tri results)`; `timing` gets the Embree
+    time and the time waited on kernels."""
+    tech, tracer = st.techniques, p.tracer
+    with_t = tracer.num_spheres > 0
+    t0 = time.perf_counter()
+    o, d = (np.asarray(a) for a in _camera_rays(cam, seed, pass0, pixels, st=st))
+    t1 = time.perf_counter()
+    prim, t = tracer.triangle_hits(o, d, with_t=with_t)
+    if t is None:
+        t = np.full(len(prim), np.inf, np.float32)
+    t2 = time.perf_counter()
+    sh, cam_prim, ro, rd, rt = _shade_rays(arrays, cam, seed, pass0, pixels, prim, t, st=st)
+    ro, rd, rt = np.asarray(ro), np.asarray(rd), np.asarray(rt)
+    t3 = time.perf_counter()
+    k = len(prim)
+    hit_prim = np.full((len(tech), k), -1, np.int32)
+    hit_t = np.full((len(tech), k), np.inf, np.float32)
+    blocked = np.zeros((len(tech), k), bool)
+    for s, name in enumerate(tech.names):
+        if name == BSDF:
+            hp, ht = tracer.triangle_hits(ro[s], rd[s], with_t=with_t)
+            hit_prim[s] = hp
+            if ht is not None:
+                hit_t[s] = ht
+        else:
+            blocked[s] = tracer.triangles_occluded(ro[s], rd[s], rt[s])
+    t4 = time.perf_counter()
+    timing["jax"] += (t1 - t0) + (t3 - t2)
+    timing["embree"] += (t2 - t1) + (t4 - t3)
+    out = _evaluate_embree(arrays, sh, hit_prim, hit_t, blocked, st=st, full=full)
+    return out, sh, cam_prim
+
+
+class Pipeline:
+    """Passes over a prepared scene, tile by tile, several work items in flight.
+
+    - `seed`: the render's seed; `tile_pixels`: samples per kernel call (a film smaller than
+      that takes several passes per call).
+    - `total_passes`: the passes `run` will be asked for, if known: calls then take equal
+      numbers of passes (one compiled shape).
+    - `sync`: block after every stage, so that `timing` attributes time to stages (slower).
+    """
+
+    def __init__(self, prepared: PreparedScene, seed: int, tile_pixels: int, *,
+                 total_passes: int | None = None, in_flight: int = IN_FLIGHT, sync=False,
+                 arrays: SceneArrays | None = None):
+        self.p, self.arrays = prepared, arrays if arrays is not None else prepared.arrays
+        cam = prepared.camera
+        self.num_pixels = cam.num_pixels
+        self.tile = min(tile_pixels, self.num_pixels)
+        self.n_tiles = -(-self.num_pixels // self.tile)
+        batch = max(1, tile_pixels // self.tile)
+        if total_passes is not None:
+            batch = -(-total_passes // -(-total_passes // batch))
+        self.passes_per_call = batch
+        self.seed = jnp.asarray(seed_word(seed))
+        self.cam = cam.kernel_params(self.arrays.radii.dtype)
+        self.st = _static(prepared, batch)
+        self.pixels = [jnp.asarray(np.minimum(np.arange(t * self.tile, (t + 1) * self.tile),
+                                              self.num_pixels - 1), jnp.int32)
+                       for t in range(self.n_tiles)]
+        self.sync, self.in_flight = sync, max(1, in_flight)
+        self.timing = {"embree": 0.0, "jax": 0.0}
+        self._pool = (ThreadPoolExecutor(self.in_flight)
+                      if not prepared.in_kernel and self.in_flight > 1 and not sync else None)
+
+    def _item(self, tile: int, pass0: int):
+        """Dispatch one work item; returns what `_collect` resolves."""
+        args = (self.cam, self.seed, jnp.int32(pass0), self.pixels[tile])
+        if self.p.in_kernel:
+            start = time.perf_counter()
+            parts, sh, *_ = _in_kernel_pass(self.arrays, *args, self.st)
+            out = _finish(parts, sh.emission, npasses=self.st.npasses)
+            if self.sync:
+                jax.block_until_ready(out)
+            self.timing["jax"] += time.perf_counter() - start
+            return out
+
+        def work():
+            timing = {"embree": 0.0, "jax": 0.0}
+            parts, sh, _ = _trace_embree(self.p, self.arrays, *args, self.st, timing)
+            start = time.perf_counter()
+            out = _finish(parts, sh.emission, npasses=self.st.npasses)
+            jax.block_until_ready(out)
+            timing["jax"] += time.perf_counter() - start
+            return out, timing
+
+        return self._pool.submit(work) if self._pool else work()
+
+    def _collect(self, handle):
+        if self.p.in_kernel:
+            return handle
+        out, timing = handle.result() if self._pool else handle
+        for k, v in timing.items():
+            self.timing[k] += v
+        return out
+
+    def warm_up(self) -> PassResult:
+        """Compile by running one discarded item (a pass index no render uses)."""
+        (evs, ems, bad) = self._collect(self._item(0, 2**31 - 1 - self.st.npasses))
+        jax.block_until_ready(evs)
+        return PassResult(0, 0, evs[0], ems[0], bad[0])
+
+    def run(self, first_pass: int, count: int):
+        """`PassResult`s of passes `first_pass .. first_pass + count - 1` for every tile."""
+        n = self.st.npasses
+        items = [(t, p0) for p0 in range(first_pass, first_pass + count, n)
+                 for t in range(self.n_tiles)]
+        pending = collections.deque()
+        for item in items:
+            pending.append((item, self._item(*item)))
+            if len(pending) > self.in_flight:
+                yield from self._results(*pending.popleft(), first_pass + count)
+        while pending:
+            yield from self._results(*pending.popleft(), first_pass + count)
+
+    def _results(self, item, handle, end: int):
+        tile, pass0 = item
+        evs, ems, bad = self._collect(handle)
+        for j in range(min(len(evs), end - pass0)):
+            yield PassResult(tile, pass0 + j, evs[j], ems[j], bad[j])
+
+
+def trace_pass(p: PreparedScene, arrays: SceneArrays, pixels, seed: int, pass_index: int,
+               timing: dict):
+    """One pass over the pixels `pixels`: (Shading, Evaluation, (prim, hit_prim, visible)).
+
+    `arrays` may differ from `p.arrays` in value (not structure): the tracing uses `p`'s
+    geometry (Embree) or `arrays`' (in-kernel), the kernels `arrays`.
+    """
+    st = _static(p, 1)
+    cam = p.camera.kernel_params(arrays.radii.dtype)
+    args = (cam, jnp.asarray(seed_word(seed)), jnp.int32(pass_index),
+            jnp.asarray(pixels, jnp.int32))
+    timing.setdefault("embree", 0.0)
+    timing.setdefault("jax", 0.0)
+    start = time.perf_counter()
+    if p.in_kernel:
+        parts, sh, prim, hit_prim, visible = _in_kernel_pass(arrays, *args, st)
+    else:
+        (parts, hit_prim, visible), sh, prim = _trace_embree(p, arrays, *args, st, timing,
+                                                              full=True)
+    ev = jax.jit(stack_evaluation)(parts)
+    jax.block_until_ready(ev)
+    timing["jax"] += time.perf_counter() - start
+    return sh, ev, tuple(np.asarray(a) for a in (prim, hit_prim, visible))
+
+
+def pass_samples(p: PreparedScene, arrays: SceneArrays, pixels, seed: int, pass_index: int):
+    """Camera rays `(o, d)` (`Vec3`) and the slot random numbers of one pass over `pixels`,
+    as the pipeline computes them (differentiable code may rebuild a pass from these)."""
+    cam = p.camera.kernel_params(arrays.radii.dtype)
+    return _samples(cam, jnp.asarray(seed_word(seed)), jnp.int32(pass_index),
+                    jnp.asarray(pixels, jnp.int32), _static(p, 1))

@@ -1,0 +1,101 @@
+"""A scene turned into what a render needs: the Embree tracer, kernel arrays, camera and
+technique slots, and whether rays are intersected inside the kernels or by Embree."""
+
+import dataclasses
+
+import jax.numpy as jnp
+import numpy as np
+
+from ..geometry import PerspectiveCamera, RayTracer, Spheres, merge
+from . import bsdf as B
+from . import lights as L
+from .integrator import SceneArrays, TechniqueSet
+from .scene import Scene
+
+INTERSECT = ("auto", "kernel", "embree")
+#: Up to this many triangles, `intersect='auto'` loops over the primitives inside the kernels
+#: (spheres always are); beyond, Embree is faster (measured: benchmarks/bench_budget.py).
+IN_KERNEL_MAX_TRIANGLES = 48
+
+
+@dataclasses.dataclass(frozen=True)
+class PreparedScene:
+    """A scene turned into a tracer, kernel arrays and a camera."""
+
+    tracer: RayTracer
+    arrays: SceneArrays
+    camera: PerspectiveCamera
+    techniques: TechniqueSet
+    in_kernel: bool  # intersect inside the kernels (small scenes) rather than with Embree
+
+
+def _lights_of(shape) -> list:
+    """The light descriptions of one emitting shape (a mesh gives one per triangle)."""
+    radiance = shape.emitter.radiance
+    if shape.sphere is not None:
+        return [L.sphere(shape.sphere[0], shape.sphere[1], radiance)]
+    v = shape.mesh.vertices
+    if shape.rectangle:
+        e1, e2 = v[1] - v[0], v[3] - v[0]
+        a, b, c = v[shape.mesh.faces[0]]
+        if np.dot(np.cross(b - a, c - a), np.cross(e1, e2)) < 0:  # flipped winding
+            e1, e2 = e2, e1
+        return [L.rectangle(v[0], e1, e2, radiance)]
+    return [L.triangle(*tri, radiance) for tri in v[shape.mesh.faces]]
+
+
+def prepare(scene: Scene, config, dtype=jnp.float32) -> PreparedScene:
+    """Build the tracer and kernel arrays for a `RenderConfig`; raises on anything the render
+    could not honour."""
+    if scene.point_lights:
+        raise ValueError(f"scene {scene.name!r}: point lights are not supported by the "
+                         "renderer (area lights only)")
+    if not scene.emitters:
+        raise ValueError(f"scene {scene.name!r} has no lights (no shape with an emitter)")
+    meshes = [s for s in scene.shapes if s.mesh is not None]
+    spheres = [s for s in scene.shapes if s.sphere is not None]
+    materials = list(dict.fromkeys(s.material for s in scene.shapes))
+    material_id = {m: i for i, m in enumerate(materials)}
+    merged, source = merge([s.mesh for s in meshes]) if meshes else (None, np.zeros(0, int))
+    sph = Spheres(np.array([s.sphere[0] for s in spheres]).reshape(-1, 3),
+                  np.array([s.sphere[1] for s in spheres], float))
+    tracer = RayTracer(merged, sph, threads=config.threads, chunk_size=1 << 14)
+    num_tri = tracer.num_triangles
+    prim_material = np.concatenate([
+        np.array([material_id[meshes[k].material] for k in source], np.int32),
+        np.array([material_id[s.material] for s in spheres], np.int32)])
+    prim_light = np.full(num_tri + len(spheres), -1, np.int32)
+    light_list = []
+    for k, shape in enumerate(meshes):  # shapes by position: equal shapes may repeat
+        if shape.emitter is not None:
+            faces = np.flatnonzero(source == k)
+            prim_light[faces] = len(light_list) + (0 if shape.rectangle else np.arange(len(faces)))
+            light_list += _lights_of(shape)
+    for k, shape in enumerate(spheres):
+        if shape.emitter is not None:
+            prim_light[num_tri + k] = len(light_list)
+            light_list += _lights_of(shape)
+    table = L.LightTable.from_list(light_list, dtype=dtype)
+    techniques = TechniqueSet.build(config.techniques, config.light_selection,
+                                    [light.kind for light in light_list])
+    if "parallel" in techniques.names and spheres and any(s.emitter for s in spheres):
+        raise ValueError("technique 'parallel' does not apply to sphere lights (it projects "
+                         "polygonal lights only); use 'spherical' or 'area' for this scene")
+    selection = L.selection_pmf(table, "uniform" if config.light_selection == "all"
+                                else config.light_selection)
+    mesh_v = merged.vertices if merged is not None else np.zeros((0, 3))
+    mesh_f = merged.faces if merged is not None else np.zeros((0, 3), np.int32)
+    arrays = SceneArrays(
+        vertices=jnp.asarray(mesh_v, dtype), faces=jnp.asarray(mesh_f, jnp.int32),
+        centers=jnp.asarray(sph.centers, dtype), radii=jnp.asarray(sph.radii, dtype),
+        prim_material=jnp.asarray(prim_material), prim_light=jnp.asarray(prim_light),
+        materials=B.MaterialTable.from_list(materials, dtype=dtype).params,
+        lights=table.params, selection=selection)
+    width, height = config.resolution or (scene.sensor.width, scene.sensor.height)
+    camera = PerspectiveCamera(width, height, scene.sensor.fov, scene.sensor.fov_axis,
+                               scene.sensor.to_world)
+    if config.intersect not in INTERSECT:
+        raise ValueError(f"intersect {config.intersect!r}: expected one of {', '.join(INTERSECT)}")
+    in_kernel = (config.intersect == "kernel" or config.intersect == "auto"
+                 and num_tri <= IN_KERNEL_MAX_TRIANGLES)
+    return PreparedScene(tracer, arrays, camera, techniques, in_kernel)
