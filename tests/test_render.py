@@ -29,6 +29,7 @@ import render_helpers as H
 
 from jaxmis.geometry import look_at
 from jaxmis.render import bsdf as B
+from jaxmis.render import passes
 from jaxmis.render import render as R
 from jaxmis.render.render import (
     RenderConfig,
@@ -330,6 +331,23 @@ def test_gradient_radiance_is_linear(grad_setup):
 
     fd = (total(1 + GRAD_H) - total(1 - GRAD_H)) / (2 * GRAD_H)
     assert abs(fd - g) < 1e-8 * value, f"d/d(radiance): grad {g!r} vs central difference {fd!r}"
+
+
+@pytest.mark.parametrize("intersect", ["kernel", "embree"])
+def test_image_independent_of_tiling_and_threads(intersect, monkeypatch):
+    """Random numbers are keyed by (seed, pass, pixel): tile size (hence passes per kernel
+    call), thread/device count and the intersection engine leave the image unchanged."""
+    monkeypatch.setattr(passes, "MIN_DEVICE_PIXELS", 8)  # let the 8x8 film use 2 devices
+    cfg = RenderConfig(strategy="power", techniques=SPHERE_MIS, spp=6, seed=3,
+                       intersect=intersect)
+    ref = render(SCENES["sphere"], cfg, progress=False).image
+    for kw in (dict(tile_pixels=24), dict(tile_pixels=1000, threads=1), dict(threads=2)):
+        img = render(SCENES["sphere"], dataclasses.replace(cfg, **kw), progress=False).image
+        np.testing.assert_allclose(img, ref, rtol=1e-6, atol=1e-9, err_msg=str(kw))
+    if intersect == "embree":
+        other = render(SCENES["sphere"], dataclasses.replace(cfg, intersect="kernel"),
+                       progress=False).image
+        np.testing.assert_allclose(other, ref, rtol=1e-6, atol=1e-9)
 
 
 # ------------------------------------------------------------------------------------------

@@ -61,7 +61,7 @@ def closest_hits(rows, centers, radii, rays, *, num_triangles=None, unroll: int 
         row, index = xs
         out = []
         for (o, d, _, _), (best, prim) in zip(rays, carry):
-            t = _triangle_t(row, o, d)
+            t = _triangle_t(row, o, d).astype(best.dtype)
             closer = t < best
             out.append((jnp.where(closer, t, best), jnp.where(closer, index, prim)))
         return tuple(out), None

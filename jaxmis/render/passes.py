@@ -15,11 +15,17 @@ Two ways through an item:
   adds sphere hits and occlusion. Several items are in flight on worker threads (Embree and
   XLA both release the GIL, and XLA runs a kernel on one core), so Embree overlaps kernels.
 
+XLA runs one computation on one core, so the pipeline splits each item's samples over the
+CPU devices (`jax_num_cpu_devices`, set to the core count when this module is imported before
+JAX starts): one compiled program, its halves on both cores; the strategy's updates follow
+the samples' sharding.
+
 `Pipeline.run` yields one `PassResult` per finished (tile, pass), in pass order per tile.
 """
 
 import collections
 import functools
+import os
 import time
 from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
@@ -27,6 +33,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ..geometry.camera import pixel_rays
 from ..geometry.inkernel import closest_hits, triangle_rows
@@ -45,8 +52,17 @@ from .prepare import PreparedScene
 from .rng import seed_word, uniforms
 from .vec import Vec3
 
+try:  # one CPU device per core (only possible before JAX's backends start)
+    jax.config.update("jax_num_cpu_devices", len(os.sched_getaffinity(0)))
+except RuntimeError:
+    pass
+if jax.config.jax_compilation_cache_dir is None:  # keep compiled kernels across runs
+    jax.config.update("jax_compilation_cache_dir", os.environ.get(
+        "JAXMIS_COMPILATION_CACHE", os.path.expanduser("~/.cache/jaxmis/xla")))
+
 CAMERA_DIMS = 2  # random dimensions 0, 1: the pixel jitter; then 3 per technique slot
 IN_FLIGHT = 2  # work items traced concurrently on the Embree path
+MIN_DEVICE_PIXELS = 8192  # smaller shards are not worth a device (dispatch costs)
 
 
 class Static(NamedTuple):
@@ -57,6 +73,7 @@ class Static(NamedTuple):
     width: int
     height: int
     npasses: int
+    devices: int = 1  # the samples are split in this many equal shards, one per device
 
 
 class PassResult(NamedTuple):
@@ -68,10 +85,13 @@ class PassResult(NamedTuple):
 
 
 def _samples(cam, seed, pass0, pixels, st: Static):
-    """Camera rays and slot random numbers for `st.npasses` passes over `pixels` (pass-major)."""
-    npix = pixels.shape[0]
-    pixel = jnp.tile(pixels, st.npasses)
-    pass_index = pass0 + jnp.repeat(jnp.arange(st.npasses, dtype=jnp.int32), npix)
+    """Camera rays and slot random numbers for `st.npasses` passes over `pixels`, ordered
+    (device shard, pass, pixel): each device's shard holds all passes of its pixels."""
+    shape = (st.devices, st.npasses, pixels.shape[0] // st.devices)
+    pixel = jnp.broadcast_to(pixels.reshape(st.devices, 1, -1), shape).reshape(-1)
+    pass_index = (pass0 + jnp.broadcast_to(jnp.arange(st.npasses, dtype=jnp.int32)[:, None],
+                                           shape[1:])).reshape(1, -1)
+    pass_index = jnp.broadcast_to(pass_index, (st.devices, pass_index.shape[1])).reshape(-1)
     dims = CAMERA_DIMS + RANDOMS_PER_SLOT * len(st.techniques)
     u = uniforms(seed, pass_index, pixel, dims, cam[0].dtype)
     o, d = pixel_rays(st.width, st.height, cam, pixel, u[0], u[1])
@@ -156,18 +176,31 @@ def _evaluate_embree(arrays: SceneArrays, sh, tri_prim, tri_t, tri_blocked, *, s
     return parts
 
 
-@functools.partial(jax.jit, static_argnames="npasses")
-def _finish(parts, emission, *, npasses: int):
+@functools.partial(jax.jit, static_argnames=("npasses", "devices"))
+def _finish(parts, emission, *, npasses: int, devices: int):
     """Stacked evaluations, emission and dropped-sample counts, one per pass."""
     ev = stack_evaluation(parts)
-    per_pass = lambda a: tuple(a.reshape(npasses, -1, *a.shape[1:]))  # noqa: E731
+
+    def per_pass(a):  # (device, pass, pixel) -> pass, (device, pixel)
+        a = a.reshape(devices, npasses, -1, *a.shape[1:]).swapaxes(0, 1)
+        return tuple(a.reshape(npasses, -1, *a.shape[3:]))
+
     bad = per_pass(ev.bad)
     return (tuple(Evaluation(*x) for x in zip(per_pass(ev.f), per_pass(ev.pdfs), bad)),
             per_pass(jnp.stack(emission, -1)), tuple(jnp.sum(b) for b in bad))
 
 
-def _static(p: PreparedScene, npasses: int) -> Static:
-    return Static(p.techniques, p.tracer.epsilon, p.camera.width, p.camera.height, npasses)
+def _static(p: PreparedScene, npasses: int, devices: int = 1) -> Static:
+    return Static(p.techniques, p.tracer.epsilon, p.camera.width, p.camera.height, npasses,
+                  devices)
+
+
+def _put(like, a, slot_axis=False):
+    """Host array `a` (`[K]`, or `[S, K]` with `slot_axis`) sharded along K like `like`."""
+    sharding = like.sharding
+    if isinstance(sharding, NamedSharding) and slot_axis:
+        sharding = NamedSharding(sharding.mesh, PartitionSpec(None, *sharding.spec))
+    return jax.device_put(a, sharding)
 
 
 def _trace_embree(p: PreparedScene, arrays, cam, seed, pass0, pixels, st: Static, timing: dict,
@@ -183,6 +216,7 @@ def _trace_embree(p: PreparedScene, arrays, cam, seed, pass0, pixels, st: Static
     if t is None:
         t = np.full(len(prim), np.inf, np.float32)
     t2 = time.perf_counter()
+    prim, t = _put(pixels, prim), _put(pixels, t)
     sh, cam_prim, ro, rd, rt = _shade_rays(arrays, cam, seed, pass0, pixels, prim, t, st=st)
     ro, rd, rt = np.asarray(ro), np.asarray(rd), np.asarray(rt)
     t3 = time.perf_counter()
@@ -201,6 +235,8 @@ def _trace_embree(p: PreparedScene, arrays, cam, seed, pass0, pixels, st: Static
     t4 = time.perf_counter()
     timing["jax"] += (t1 - t0) + (t3 - t2)
     timing["embree"] += (t2 - t1) + (t4 - t3)
+    hit_prim, hit_t, blocked = (_put(pixels, a, slot_axis=True)
+                                for a in (hit_prim, hit_t, blocked))
     out = _evaluate_embree(arrays, sh, hit_prim, hit_t, blocked, st=st, full=full)
     return out, sh, cam_prim
 
@@ -213,30 +249,44 @@ class Pipeline:
     - `total_passes`: the passes `run` will be asked for, if known: calls then take equal
       numbers of passes (one compiled shape).
     - `sync`: block after every stage, so that `timing` attributes time to stages (slower).
+    - `devices`: CPU devices to split the samples over (default all).
     """
 
     def __init__(self, prepared: PreparedScene, seed: int, tile_pixels: int, *,
                  total_passes: int | None = None, in_flight: int = IN_FLIGHT, sync=False,
-                 arrays: SceneArrays | None = None):
+                 devices: int | None = None, arrays: SceneArrays | None = None):
         self.p, self.arrays = prepared, arrays if arrays is not None else prepared.arrays
         cam = prepared.camera
         self.num_pixels = cam.num_pixels
-        self.tile = min(tile_pixels, self.num_pixels)
+        cpus = jax.devices("cpu")
+        n_dev = max(1, min(devices or len(cpus), len(cpus), -(-self.num_pixels // MIN_DEVICE_PIXELS)))
+        self.tile = -(-min(tile_pixels, self.num_pixels) // n_dev) * n_dev
         self.n_tiles = -(-self.num_pixels // self.tile)
         batch = max(1, tile_pixels // self.tile)
         if total_passes is not None:
             batch = -(-total_passes // -(-total_passes // batch))
         self.passes_per_call = batch
-        self.seed = jnp.asarray(seed_word(seed))
-        self.cam = cam.kernel_params(self.arrays.radii.dtype)
-        self.st = _static(prepared, batch)
-        self.pixels = [jnp.asarray(np.minimum(np.arange(t * self.tile, (t + 1) * self.tile),
-                                              self.num_pixels - 1), jnp.int32)
+        self.st = _static(prepared, batch, n_dev)
+        mesh = Mesh(np.array(cpus[:n_dev]), ("k",))
+        replicated = NamedSharding(mesh, PartitionSpec())
+        split = NamedSharding(mesh, PartitionSpec("k"))
+        self._split, self._replicated = split, replicated
+        self.arrays, self.seed, self.cam = jax.device_put(
+            (self.arrays, np.asarray(seed_word(seed)),
+             cam.kernel_params(self.arrays.radii.dtype)), replicated)
+        self.pixels = [jax.device_put(np.minimum(np.arange(t * self.tile, (t + 1) * self.tile),
+                                                 self.num_pixels - 1).astype(np.int32), split)
                        for t in range(self.n_tiles)]
         self.sync, self.in_flight = sync, max(1, in_flight)
         self.timing = {"embree": 0.0, "jax": 0.0}
         self._pool = (ThreadPoolExecutor(self.in_flight)
                       if not prepared.in_kernel and self.in_flight > 1 and not sync else None)
+
+    def place(self, tree):
+        """Put per-pixel arrays (leading axis: the tile's pixels) where the tile's samples
+        are, everything else replicated: strategy states then keep one sharding."""
+        return jax.tree.map(lambda a: jax.device_put(a, self._split if a.ndim and a.shape[0]
+                                                     == self.tile else self._replicated), tree)
 
     def _item(self, tile: int, pass0: int):
         """Dispatch one work item; returns what `_collect` resolves."""
@@ -244,7 +294,7 @@ class Pipeline:
         if self.p.in_kernel:
             start = time.perf_counter()
             parts, sh, *_ = _in_kernel_pass(self.arrays, *args, self.st)
-            out = _finish(parts, sh.emission, npasses=self.st.npasses)
+            out = _finish(parts, sh.emission, npasses=self.st.npasses, devices=self.st.devices)
             if self.sync:
                 jax.block_until_ready(out)
             self.timing["jax"] += time.perf_counter() - start
@@ -254,7 +304,7 @@ class Pipeline:
             timing = {"embree": 0.0, "jax": 0.0}
             parts, sh, _ = _trace_embree(self.p, self.arrays, *args, self.st, timing)
             start = time.perf_counter()
-            out = _finish(parts, sh.emission, npasses=self.st.npasses)
+            out = _finish(parts, sh.emission, npasses=self.st.npasses, devices=self.st.devices)
             jax.block_until_ready(out)
             timing["jax"] += time.perf_counter() - start
             return out, timing
@@ -290,7 +340,9 @@ class Pipeline:
 
     def _results(self, item, handle, end: int):
         tile, pass0 = item
-        evs, ems, bad = self._collect(handle)
+        start = time.perf_counter()
+        evs, ems, bad = jax.block_until_ready(self._collect(handle))  # bounds the queue
+        self.timing["jax"] += time.perf_counter() - start
         for j in range(min(len(evs), end - pass0)):
             yield PassResult(tile, pass0 + j, evs[j], ems[j], bad[j])
 

@@ -95,12 +95,12 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True) -> Rend
     cam = prepared.camera
     pixels_total = cam.num_pixels
     _check_memory(pixels_total, len(tech), config.layers)
-    pipeline = Pipeline(prepared, config.seed, config.tile_pixels,
+    pipeline = Pipeline(prepared, config.seed, config.tile_pixels, devices=config.threads,
                         total_passes=spp if config.time_budget is None else None)
     tile, n_tiles = pipeline.tile, pipeline.n_tiles
     dtype = prepared.arrays.radii.dtype
-    states = [strategy.init(tile, dtype) for _ in range(n_tiles)]
-    emission = [jnp.zeros((tile, 3), dtype) for _ in range(n_tiles)]
+    states = [pipeline.place(strategy.init(tile, dtype)) for _ in range(n_tiles)]
+    emission = [pipeline.place(jnp.zeros((tile, 3), dtype)) for _ in range(n_tiles)]
     bad = []
     timing = {"strategy": 0.0}
     # Compile every kernel on a discarded pass first, so timings and time budgets measure
@@ -132,8 +132,7 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True) -> Rend
             t, ev = res.tile, res.evaluation
             s0 = time.perf_counter()
             states[t] = strategy.add_pass(states[t], ev.pdfs, ev.f, res.pass_index)
-            jax.block_until_ready(states[t])
-            timing["strategy"] += time.perf_counter() - s0
+            timing["strategy"] += time.perf_counter() - s0  # dispatch; the work is queued
             emission[t] = _add(emission[t], res.emission)
             bad.append(res.bad)
             if t == n_tiles - 1:
@@ -141,6 +140,9 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True) -> Rend
                 rate = (res.pass_index + 1) * pixels_total / (time.perf_counter() - start)
                 bar.set_postfix(Msamples_s=f"{rate / 1e6:.2f}")
         passes += count
+    s0 = time.perf_counter()
+    jax.block_until_ready(states)
+    timing["strategy"] += time.perf_counter() - s0
     bar.close()
     bad = int(sum(int(b) for b in bad))
     s0 = time.perf_counter()
