@@ -39,11 +39,9 @@ def crop_pixels(width, height, size, centre):
 def gather(prepared, pixels, seed, passes):
     """pdfs [K, P, N, N] and f [K, P, N, 3] (float64) over `passes` passes."""
     timing = {"embree": 0.0, "jax": 0.0}
-    base = jax.random.key(seed)
     pdfs, fs = [], []
     for t in range(passes):
-        _, ev, _ = trace_pass(prepared, prepared.arrays, jnp.asarray(pixels),
-                              jax.random.fold_in(base, t), timing)
+        _, ev, _ = trace_pass(prepared, prepared.arrays, jnp.asarray(pixels), seed, t, timing)
         pdfs.append(np.asarray(ev.pdfs, np.float64))
         fs.append(np.asarray(ev.f, np.float64))
     p = np.nan_to_num(np.stack(pdfs, 1), nan=0.0, posinf=0.0)

@@ -29,6 +29,7 @@ import render_helpers as H
 
 from jaxmis.geometry import look_at
 from jaxmis.render import bsdf as B
+from jaxmis.render import passes
 from jaxmis.render import render as R
 from jaxmis.render.render import (
     RenderConfig,
@@ -261,22 +262,21 @@ def _grad_scene(alpha, radiance):
 
 @pytest.fixture(scope="module")
 def grad_setup():
-    # the key of pass 0, tile 0 of render(..., seed=7)
-    key = jax.random.fold_in(jax.random.fold_in(jax.random.key(7), 0), 0)
+    seed = 7  # pass 0 of render(..., seed=7)
     pixels = jnp.arange(GRAD_PIXELS)
     weights = jax.random.uniform(jax.random.key(11), (GRAD_PIXELS, 3), jnp.float64)
 
     def full_pass(alpha, radiance):
         """A full pass (tracing included) of the rebuilt scene with the same key."""
         p = prepare(_grad_scene(alpha, radiance), GRAD_CFG, dtype=jnp.float64)
-        sh, ev, _ = trace_pass(p, p.arrays, pixels, key, {"embree": 0.0, "jax": 0.0})
+        sh, ev, _ = trace_pass(p, p.arrays, pixels, seed, 0, {})
         counts = (1,) * len(p.techniques)
         est = Power().add(counts, Power().init(counts, (GRAD_PIXELS,), 3, jnp.float64),
                           ev.pdfs, ev.f)
         return est["sum"] + jnp.stack(sh.emission, -1)
 
     prep = prepare(_grad_scene(GRAD_ALPHA, GRAD_RADIANCE), GRAD_CFG, dtype=jnp.float64)
-    fn = fixed_intersection_estimate(prep, pixels, key)
+    fn = fixed_intersection_estimate(prep, pixels, seed)
 
     def with_params(alpha, radiance_scale):
         a = prep.arrays
@@ -335,6 +335,23 @@ def test_gradient_radiance_is_linear(grad_setup):
     assert abs(fd - g) < 1e-8 * value, f"d/d(radiance): grad {g!r} vs central difference {fd!r}"
 
 
+@pytest.mark.parametrize("intersect", ["kernel", "embree"])
+def test_image_independent_of_tiling_and_threads(intersect, monkeypatch):
+    """Random numbers are keyed by (seed, pass, pixel): tile size (hence passes per kernel
+    call), thread/device count and the intersection engine leave the image unchanged."""
+    monkeypatch.setattr(passes, "MIN_DEVICE_PIXELS", 8)  # let the 8x8 film use 2 devices
+    cfg = RenderConfig(strategy="power", techniques=SPHERE_MIS, spp=6, seed=3,
+                       intersect=intersect)
+    ref = render(SCENES["sphere"], cfg, progress=False).image
+    for kw in (dict(tile_pixels=24), dict(tile_pixels=1000, threads=1), dict(threads=2)):
+        img = render(SCENES["sphere"], dataclasses.replace(cfg, **kw), progress=False).image
+        np.testing.assert_allclose(img, ref, rtol=1e-6, atol=1e-9, err_msg=str(kw))
+    if intersect == "embree":
+        other = render(SCENES["sphere"], dataclasses.replace(cfg, intersect="kernel"),
+                       progress=False).image
+        np.testing.assert_allclose(other, ref, rtol=1e-6, atol=1e-9)
+
+
 # ------------------------------------------------------------------------------------------
 # 5. bad input and non-finite samples
 # ------------------------------------------------------------------------------------------
@@ -345,7 +362,7 @@ def no_work(monkeypatch):
     """Fail if a render pass starts: errors must come before any work."""
     def trap(*a, **k):
         raise AssertionError("a render pass started before the input was rejected")
-    monkeypatch.setattr(R, "trace_pass", trap)
+    monkeypatch.setattr(R, "Pipeline", trap)
 
 
 NO_LIGHTS = Scene("dark", H.sensor(), (H.plane(),))
