@@ -353,7 +353,7 @@ def test_chi2(name, record_property):
     r = C.pearson(counts[:NU * NV], fine, int(counts[NU * NV]))
     msg = C.report(name, r, dom, NU, NV, LEVEL)
     print(msg)
-    record_property("p_value", r.p_value)
+    record_property("p_value", float(r.p_value))
     assert r.n_zero_cell <= C.ZERO_CELL_FRACTION * N, "samples where the pdf is 0: " + msg
     assert r.p_value > LEVEL, msg
     if name in LIGHT_CASES:  # the sampled pdf is the pdf function at the first hit (up to
@@ -374,7 +374,7 @@ def test_normalisation(name, record_property):
            f"|diff|={abs(integral - 1 + f):.2e}, tol={tol:.2e} (quad err {quad_err:.1e}); "
            f"{side}")
     print(msg)
-    record_property("fail_fraction", f)
+    record_property("fail_fraction", float(f))
     assert abs(integral - (1 - f)) <= tol, msg
     assert side.get("pdf_on_other_hemisphere", 0.0) == 0.0, msg
 
