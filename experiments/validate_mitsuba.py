@@ -10,8 +10,9 @@ For each scene:
 1. **Reference**: Mitsuba `direct` (`emitter_samples = bsdf_samples = 1`, power heuristic) at
    `--ref-spp`, rendered in chunks with distinct seeds (their spread gives the reference's own
    per-pixel variance).
-2. **Equal spp, same run**: `--rounds` rounds, each rendering Mitsuba and then jaxmis
-   (`strategy='power'`, techniques `('bsdf', T)`) at `--spp`, with fresh seeds per round. Both
+2. **Equal spp, same run**: `--rounds` rounds, each rendering Mitsuba and then jaxmis with each
+   of `--strategies` (default `power`; techniques `--techniques`, default `('bsdf', T)`) at
+   `--spp`, with fresh seeds per round. Both
    are warmed up first (jaxmis compiles its kernels, Mitsuba's LLVM variant its kernels), so the
    timed rounds measure steady-state samples/s, interleaved so that load from other processes
    hits both alike. A sample = one pixel sample with one BSDF and one light sample.
@@ -163,21 +164,73 @@ class MitsubaRunner:
         return acc / spp
 
 
+def _jaxmis_stats(label, name, jx_imgs, seconds, stats, ref, ref_var, pixels, spp) -> dict:
+    """Mean, block test and relMSE of one strategy's rounds against the reference."""
+    jx_stack = np.stack(jx_imgs)
+    jx = jx_stack.mean(0)
+    jx_var = jx_stack.var(0, ddof=1) / len(jx_imgs)
+    m_ref, m_jx = float(ref.mean()), float(jx.mean())
+    se_ref = float(np.sqrt(ref_var.sum()) / ref.size)
+    se_jx = float(np.sqrt(jx_var.sum()) / jx.size)
+    rel = (m_jx - m_ref) / m_ref if m_ref else float("nan")
+    rel_se = np.hypot(se_jx, se_ref) / m_ref if m_ref else float("nan")
+    bj, vj = block_stats(jx, jx_var)
+    br, vr = block_stats(ref, ref_var)
+    sigma = np.sqrt(vj + vr)
+    diff = bj - br
+    z = np.abs(diff) / np.maximum(sigma, 1e-30)
+    bound = K_SIGMA * sigma + 1e-5 * np.maximum(np.abs(br), 1e-3)
+    failing = np.argwhere(np.abs(diff) > bound)
+    relmse = [rel_mse(img, ref) for img in jx_imgs]
+    solve = [st.get("solve_status") for st in stats if st.get("solve_status")]
+    out = {
+        "mean": {"jaxmis": m_jx, "rel_diff": rel, "rel_diff_se": rel_se,
+                 "rel_diff_z": rel / rel_se if rel_se else float("nan")},
+        "blocks": {"k": K_SIGMA, "block": BLOCK, "count": int(z.size),
+                   "failing": int(len(failing)), "max_z": float(z.max()),
+                   "max_abs_rel_diff": float(np.max(np.abs(diff) / np.maximum(
+                       np.abs(br), 1e-3 * max(m_ref, 1e-30)))),
+                   "worst": [{"row": int(i), "col": int(j), "channel": int(c),
+                              "jaxmis": float(bj[i, j, c]), "reference": float(br[i, j, c]),
+                              "z": float(z[i, j, c])}
+                             for i, j, c in sorted(failing.tolist(),
+                                                   key=lambda t: -z[tuple(t)])[:10]]},
+        "relmse": float(np.median([r[0] for r in relmse])),
+        "relmse_global": float(np.median([r[1] for r in relmse])),
+        "Msamples_per_s": float(np.median([pixels * spp / s / 1e6 for s in seconds])),
+        "Msamples_per_s_internal": float(np.median(
+            [st["samples_per_second"] for st in stats]) / 1e6),
+        "nonfinite_samples": int(sum(st["nonfinite_samples"] for st in stats)),
+        "solve_status": solve[-1] if solve else None,
+    }
+    print(f"[{label}] {name}: mean {100 * rel:+.3f} % (± {100 * rel_se:.3f} %, "
+          f"z = {out['mean']['rel_diff_z']:+.1f}); blocks {len(failing)}/{z.size} beyond "
+          f"{K_SIGMA:g} sigma (max z {z.max():.1f}); relMSE {out['relmse']:.4g}; "
+          f"{out['Msamples_per_s']:.3g} Msamples/s")
+    return out, jx
+
+
 def validate(label: str, jx_scene, mi_path: Path, args, mi, variant: str, variant_why: str,
              out: Path, extra: dict) -> dict:
     technique, matches, kinds = light_technique(jx_scene, args.technique)
+    techniques = tuple(args.techniques.split(",")) if args.techniques else ("bsdf", technique)
     mr = MitsubaRunner(mi, mi_path)
     if (mr.width, mr.height) != (jx_scene.sensor.width, jx_scene.sensor.height):
         raise SystemExit(f"{label}: film {mr.width}x{mr.height} in Mitsuba vs "
                          f"{jx_scene.sensor.width}x{jx_scene.sensor.height} in jaxmis")
     pixels = mr.width * mr.height
-    cfg = lambda spp, seed: RenderConfig(strategy="power", techniques=("bsdf", technique),  # noqa: E731
-                                         spp=spp, seed=seed)
-    print(f"[{label}] {mr.width}x{mr.height}, lights {kinds}, jaxmis technique {technique!r}"
-          f"{'' if matches else ' (differs from Mitsuba for some lights)'}, Mitsuba {variant}")
+    strategies = args.strategies.split(",")
+
+    def cfg(strategy, spp, seed):
+        return RenderConfig(strategy=strategy, techniques=techniques, spp=spp, seed=seed)
+
+    print(f"[{label}] {mr.width}x{mr.height}, lights {kinds}, jaxmis techniques {techniques}"
+          f"{'' if matches else ' (light technique differs from Mitsuba for some lights)'}, "
+          f"Mitsuba {variant}")
 
     # warm-up: compile jaxmis's kernels and Mitsuba's (LLVM) kernels, not timed
-    render(jx_scene, cfg(2, args.seed + 999), progress=False)
+    for strategy in strategies:
+        render(jx_scene, cfg(strategy, 8, args.seed + 999), progress=False)
     mr.render(args.spp, args.seed + 999)
 
     # reference in chunks
@@ -191,100 +244,52 @@ def validate(label: str, jx_scene, mi_path: Path, args, mi, variant: str, varian
     ref = ref_parts.mean(0)
     ref_var = ref_parts.var(0, ddof=1) / chunks
 
-    # equal spp, interleaved
-    rounds = []
-    jx_imgs, mi_imgs = [], []
+    # equal spp, interleaved: per round Mitsuba, then every jaxmis strategy
+    mi_imgs, mi_seconds = [], []
+    jx_runs = {name: ([], [], []) for name in strategies}  # images, seconds, stats
     for r in tqdm(range(args.rounds), desc=f"{label} equal spp", unit="round"):
         seed = args.seed + r
         t0 = time.perf_counter()
-        mi_img = mr.render(args.spp, seed)
-        mi_s = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        res = render(jx_scene, cfg(args.spp, seed), progress=False)
-        jx_s = time.perf_counter() - t0
-        jx_img = np.asarray(res.image, np.float64)
-        jx_imgs.append(jx_img)
-        mi_imgs.append(mi_img)
-        rounds.append({
-            "seed": seed,
-            "mitsuba": {"seconds": mi_s, "Msamples_per_s": pixels * args.spp / mi_s / 1e6,
-                        "relmse": rel_mse(mi_img, ref)[0], "relmse_global": rel_mse(mi_img, ref)[1],
-                        "mean": float(mi_img.mean())},
-            "jaxmis": {"seconds": jx_s, "Msamples_per_s": pixels * args.spp / jx_s / 1e6,
-                       "Msamples_per_s_internal": res.stats["samples_per_second"] / 1e6,
-                       "relmse": rel_mse(jx_img, ref)[0], "relmse_global": rel_mse(jx_img, ref)[1],
-                       "mean": float(jx_img.mean()),
-                       "nonfinite_samples": res.stats["nonfinite_samples"]},
-        })
-    jx_stack = np.stack(jx_imgs)
-    jx = jx_stack.mean(0)
-    jx_var = (jx_stack.var(0, ddof=1) / len(jx_imgs) if len(jx_imgs) > 1
-              else np.full_like(jx, np.nan))
-
-    # means and their standard errors (pixels independent)
-    m_ref, m_jx = float(ref.mean()), float(jx.mean())
-    se_ref = float(np.sqrt(ref_var.sum()) / ref.size)
-    se_jx = float(np.sqrt(jx_var.sum()) / jx.size)
-    rel = (m_jx - m_ref) / m_ref if m_ref else float("nan")
-    rel_se = np.hypot(se_jx, se_ref) / m_ref if m_ref else float("nan")
-    bj, vj = block_stats(jx, jx_var)
-    br, vr = block_stats(ref, ref_var)
-    sigma = np.sqrt(vj + vr)
-    diff = bj - br
-    z = np.abs(diff) / np.maximum(sigma, 1e-30)
-    bound = K_SIGMA * sigma + 1e-5 * np.maximum(np.abs(br), 1e-3)
-    failing = np.argwhere(np.abs(diff) > bound)
-
-    def med(who, key):
-        return float(np.median([r[who][key] for r in rounds]))
-
+        mi_imgs.append(mr.render(args.spp, seed))
+        mi_seconds.append(time.perf_counter() - t0)
+        for name in strategies:
+            t0 = time.perf_counter()
+            res = render(jx_scene, cfg(name, args.spp, seed), progress=False)
+            imgs, seconds, stats = jx_runs[name]
+            seconds.append(time.perf_counter() - t0)
+            imgs.append(np.asarray(res.image, np.float64))
+            stats.append(res.stats)
+    jaxmis, files = {}, save_image(out, "reference", ref, mi)
+    for name, (imgs, seconds, stats) in jx_runs.items():
+        jaxmis[name], mean_img = _jaxmis_stats(label, name, imgs, seconds, stats, ref, ref_var,
+                                               pixels, args.spp)
+        files += save_image(out, f"jaxmis_{name}", mean_img, mi)
+    files += save_image(out, f"mitsuba_{args.spp}spp", mi_imgs[0], mi)
+    mi_relmse = [rel_mse(img, ref) for img in mi_imgs]
     summary = {
         "scene": label, "resolution": [mr.width, mr.height], "lights": kinds,
-        "jaxmis_technique": technique, "technique_matches_mitsuba": matches,
+        "jaxmis_techniques": list(techniques), "technique_matches_mitsuba": matches,
         "mitsuba_variant": variant, "mitsuba_variant_reason": variant_why,
-        "mean": {"reference": m_ref, "jaxmis": m_jx, "rel_diff": rel, "rel_diff_se": rel_se,
-                 "rel_diff_z": rel / rel_se if rel_se else float("nan"),
-                 "mitsuba_equal_spp": float(np.mean([r["mitsuba"]["mean"] for r in rounds])),
-                 "per_channel_rel_diff": ((jx.mean((0, 1)) - ref.mean((0, 1)))
-                                          / np.maximum(ref.mean((0, 1)), 1e-30)).tolist()},
-        "blocks": {"k": K_SIGMA, "block": BLOCK, "count": int(z.size),
-                   "failing": int(len(failing)), "max_z": float(z.max()),
-                   "worst": [{"row": int(i), "col": int(j), "channel": int(c),
-                              "jaxmis": float(bj[i, j, c]), "reference": float(br[i, j, c]),
-                              "z": float(z[i, j, c])}
-                             for i, j, c in sorted(failing.tolist(),
-                                                   key=lambda t: -z[tuple(t)])[:10]]},
-        "relmse": {"jaxmis": med("jaxmis", "relmse"), "mitsuba": med("mitsuba", "relmse"),
-                   "jaxmis_global": med("jaxmis", "relmse_global"),
-                   "mitsuba_global": med("mitsuba", "relmse_global"),
-                   "spp": args.spp, "eps": REL_EPS, "statistic": "median over rounds"},
-        "Msamples_per_s": {"jaxmis": med("jaxmis", "Msamples_per_s"),
-                           "jaxmis_internal": med("jaxmis", "Msamples_per_s_internal"),
-                           "mitsuba": med("mitsuba", "Msamples_per_s"),
-                           "statistic": "median over interleaved rounds, wall clock"},
+        "reference_mean": float(ref.mean()),
+        "jaxmis": jaxmis,
+        "mitsuba": {"mean": float(np.mean([img.mean() for img in mi_imgs])),
+                    "relmse": float(np.median([r[0] for r in mi_relmse])),
+                    "relmse_global": float(np.median([r[1] for r in mi_relmse])),
+                    "Msamples_per_s": float(np.median([pixels * args.spp / s / 1e6
+                                                       for s in mi_seconds]))},
+        "spp": args.spp, "relmse_eps": REL_EPS, "statistic": "median over interleaved rounds",
         "reference": {"spp": chunks * chunk_spp, "chunks": chunks, "seconds": ref_seconds},
-        "rounds": rounds,
+        "files": files,
         **extra,
     }
-    files = save_image(out, "reference", ref, mi)
-    files += save_image(out, "jaxmis", jx, mi)
-    files += save_image(out, f"mitsuba_{args.spp}spp", mi_imgs[0], mi)
-    summary["files"] = files
     meta = run_metadata(seed=args.seed, config={
         "spp": args.spp, "ref_spp": args.ref_spp, "rounds": args.rounds,
-        "technique": technique, "variant": variant, "scene_file": str(mi_path)},
+        "techniques": list(techniques), "strategies": strategies, "variant": variant,
+        "scene_file": str(mi_path)},
         packages=("jaxmis", "jax", "jaxlib", "numpy", "mitsuba", "drjit", "embreex"))
     write_json(out / "result.json", {**meta, "result": summary})
-    s = summary
-    print(f"[{label}] mean ref {m_ref:.6g} jaxmis {m_jx:.6g}: {100 * rel:+.3f} % "
-          f"(± {100 * rel_se:.3f} %, z = {s['mean']['rel_diff_z']:+.1f}); blocks: "
-          f"{s['blocks']['failing']}/{s['blocks']['count']} beyond {K_SIGMA:g} sigma "
-          f"(max z {s['blocks']['max_z']:.1f})")
-    print(f"[{label}] relMSE at {args.spp} spp: jaxmis {s['relmse']['jaxmis']:.4g}, Mitsuba "
-          f"{s['relmse']['mitsuba']:.4g}; Msamples/s: jaxmis {s['Msamples_per_s']['jaxmis']:.3g} "
-          f"(internal {s['Msamples_per_s']['jaxmis_internal']:.3g}), Mitsuba {variant} "
-          f"{s['Msamples_per_s']['mitsuba']:.3g}")
-    print(f"[{label}] wrote {out}/result.json")
+    print(f"[{label}] Mitsuba relMSE {summary['mitsuba']['relmse']:.4g}, "
+          f"{summary['mitsuba']['Msamples_per_s']:.3g} Msamples/s; wrote {out}/result.json")
     return summary
 
 
@@ -320,6 +325,11 @@ def main(argv=None) -> int:
     ap.add_argument("--variant", default="auto", choices=["auto", "llvm_ad_rgb", "scalar_rgb"])
     ap.add_argument("--technique", default="auto",
                     choices=["auto", "area", "spherical", "parallel"])
+    ap.add_argument("--techniques", default=None,
+                    help="jaxmis technique set, comma-separated (default: bsdf + the light "
+                    "technique matching Mitsuba's)")
+    ap.add_argument("--strategies", default="power",
+                    help="jaxmis strategies, comma-separated (default power)")
     ap.add_argument("--width", type=int, default=None, help="built-in scenes: film width")
     ap.add_argument("--height", type=int, default=None, help="built-in scenes: film height")
     args = ap.parse_args(argv)
@@ -348,13 +358,17 @@ def main(argv=None) -> int:
         scene, xml = export_builtin(name, args, out)
         summaries.append(validate(f"builtin-{name}", scene, xml, args, mi, variant, why, out,
                                   {"exported_scene": str(xml)}))
-    print("\nscene                     mean diff        blocks  relMSE jx / mi     Ms/s jx / mi")
+    print("\n| scene | strategy | mean diff | blocks beyond 4 sigma | max block |diff| | "
+          "relMSE (Mitsuba) | Msamples/s (Mitsuba) |")
+    print("|---|---|---|---|---|---|---|")
     for s in summaries:
-        m = s["mean"]
-        print(f"{s['scene']:<24} {100 * m['rel_diff']:+7.2f}% ±{100 * m['rel_diff_se']:.2f}"
-              f"  {s['blocks']['failing']:>3}/{s['blocks']['count']:<4}"
-              f"  {s['relmse']['jaxmis']:.3g} / {s['relmse']['mitsuba']:.3g}"
-              f"   {s['Msamples_per_s']['jaxmis']:.3g} / {s['Msamples_per_s']['mitsuba']:.3g}")
+        for name, j in s["jaxmis"].items():
+            m = j["mean"]
+            print(f"| {s['scene']} | {name} | {100 * m['rel_diff']:+.2f}% ± "
+                  f"{100 * m['rel_diff_se']:.2f} | {j['blocks']['failing']}/"
+                  f"{j['blocks']['count']} | {100 * j['blocks']['max_abs_rel_diff']:.1f}% | "
+                  f"{j['relmse']:.3g} ({s['mitsuba']['relmse']:.3g}) | "
+                  f"{j['Msamples_per_s']:.3g} ({s['mitsuba']['Msamples_per_s']:.3g}) |")
     return 0
 
 

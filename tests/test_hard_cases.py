@@ -59,6 +59,9 @@ class Recording(E.Strategy):
         self.passes.append((np.asarray(pdfs, np.float64), np.asarray(f, np.float64)))
         return self.inner.add(counts, state, pdfs, f)
 
+    def _add(self, counts, state, pdfs, f):
+        return self.inner._add(counts, state, pdfs, f)
+
     def finalize(self, counts, state):
         return self.inner.finalize(counts, state)
 
