@@ -63,6 +63,9 @@ if jax.config.jax_compilation_cache_dir is None:  # keep compiled kernels across
 CAMERA_DIMS = 2  # random dimensions 0, 1: the pixel jitter; then 3 per technique slot
 IN_FLIGHT = 2  # work items traced concurrently on the Embree path
 MIN_DEVICE_PIXELS = 8192  # smaller shards are not worth a device (dispatch costs)
+# Passes per kernel call at most: each pass is a separate output of the compiled program, and
+# compile time grows with their number (veach 8x8: 8 s at 16 passes, 115 s at 1024).
+MAX_PASSES_PER_CALL = 16
 
 
 class Static(NamedTuple):
@@ -262,7 +265,7 @@ class Pipeline:
         n_dev = max(1, min(devices or len(cpus), len(cpus), -(-self.num_pixels // MIN_DEVICE_PIXELS)))
         self.tile = -(-min(tile_pixels, self.num_pixels) // n_dev) * n_dev
         self.n_tiles = -(-self.num_pixels // self.tile)
-        batch = max(1, tile_pixels // self.tile)
+        batch = max(1, min(tile_pixels // self.tile, MAX_PASSES_PER_CALL))
         if total_passes is not None:
             batch = -(-total_passes // -(-total_passes // batch))
         self.passes_per_call = batch
