@@ -54,6 +54,17 @@ MATERIALS = [
      lambda: B.two_sided(B.rough_conductor(0.4))),
 ]
 MAT_IDS = [m[0] for m in MATERIALS]
+#: Materials whose pdf uses the Beckmann visible-normal distribution. Mitsuba 3 normalises
+#: that pdf with its rational fit of Smith's G1 (the one it also uses in the BSDF value);
+#: jaxmis uses the exact G1 = 1/(1 + Λ), the normaliser of the distribution both samplers
+#: actually draw (checked by the normalisation tests of tests/test_chi2.py). The pdfs then
+#: differ by G1_fit/G1_exact ∈ [0.9970, 1.0031]; values (fit in both) still agree at 1e-4.
+BECKMANN_VISIBLE = {"cond-beckmann", "cond-beckmann-aniso", "plastic-beckmann"}
+BECKMANN_PDF_RTOL = 4e-3
+
+
+def _pdf_rtol(name, default):
+    return BECKMANN_PDF_RTOL if name in BECKMANN_VISIBLE else default
 
 
 def _unit(rng, n):
@@ -107,7 +118,7 @@ def test_eval_pdf_match_mitsuba(name, mdict, make):
     assert np.count_nonzero(ref_p) > n // 4
     # Mitsuba runs in float32: relative 1e-4 with a small absolute floor
     np.testing.assert_allclose(val, ref_v, rtol=1e-4, atol=1e-6)
-    np.testing.assert_allclose(np.asarray(pdf), ref_p, rtol=1e-4, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(pdf), ref_p, rtol=_pdf_rtol(name, 1e-4), atol=1e-6)
 
 
 @pytest.mark.parametrize(("name", "mdict", "make"), MATERIALS, ids=MAT_IDS)
@@ -135,7 +146,7 @@ def test_sample_matches_mitsuba(name, mdict, make):
     ok = ref_p > 0
     assert ok.sum() > n // 4
     np.testing.assert_allclose(wo[ok], ref_w[ok], atol=2e-5)
-    np.testing.assert_allclose(np.asarray(pdf)[ok], ref_p[ok], rtol=2e-4)
+    np.testing.assert_allclose(np.asarray(pdf)[ok], ref_p[ok], rtol=_pdf_rtol(name, 2e-4))
 
 
 def test_frame_matches_mitsuba():
@@ -410,3 +421,46 @@ def test_constructor_errors():
         B.rough_plastic(int_ior=1.0, ext_ior=1.0)
     with pytest.raises(ValueError):
         B.MaterialTable.from_list([])
+
+
+def test_beckmann_exact_g1():
+    """`smith_g1_exact` (Beckmann) is 1/(1 + Λ), Λ = (erf a − 1)/2 + e^{−a²}/(2a√π) with
+    a = 1/(α_proj tan θ); 1 at normal incidence, → 0 at grazing, finite gradients at both;
+    within [0.99704, 1.00313] of Mitsuba's fit (`smith_g1`)."""
+    from scipy.special import erfc
+
+    rng = np.random.default_rng(11)
+    n = 2000
+    au, av = 0.3, 0.08
+    th = np.arccos(rng.random(n))
+    ph = 2 * np.pi * rng.random(n)
+    v = np.stack([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)], -1)
+    m = _vec(np.tile([0.0, 0.0, 1.0], (n, 1)))
+    a = v[:, 2] / np.hypot(au * v[:, 0], av * v[:, 1])
+    # Λ with erfc (no cancellation in erf − 1 for the reference's large a)
+    lam = 0.5 * (np.exp(-a * a) / (a * np.sqrt(np.pi)) - erfc(a))
+    g = np.asarray(B.smith_g1_exact(B.BECKMANN, au, av, _vec(v), m))
+    np.testing.assert_allclose(g, 1 / (1 + lam), rtol=1e-12)
+    fit = np.asarray(B.smith_g1(B.BECKMANN, au, av, _vec(v), m))
+    ok = g > 1e-3
+    r = fit[ok] / g[ok]  # extremes 0.997049 (a ≈ 0.56) and 1.003127 (a ≈ 1.34)
+    assert np.all((r > 0.99704) & (r < 1.00313)), (r.min(), r.max())
+    # GGX: the same function as smith_g1
+    np.testing.assert_array_equal(np.asarray(B.smith_g1_exact(B.GGX, au, av, _vec(v), m)),
+                                  np.asarray(B.smith_g1(B.GGX, au, av, _vec(v), m)))
+
+    def g1(t, alpha):
+        w = Vec3(jnp.sin(t), 0.0 * t, jnp.cos(t))
+        return B.smith_g1_exact(B.BECKMANN, alpha, alpha, w, Vec3(0.0 * t, 0.0 * t, 1.0 + 0 * t))
+
+    ts = jnp.array([0.0, 1e-200, 1e-12, 1e-3, 0.7, np.pi / 2 - 1e-9, np.pi / 2])
+    vals = g1(ts, 0.3)
+    np.testing.assert_array_equal(np.asarray(vals[:3]), 1.0)
+    assert 0 < float(vals[5]) < 1e-7 and 0 <= float(vals[6]) < 1e-15
+    # the microfacet on the other side of v gives 0
+    assert float(B.smith_g1_exact(B.BECKMANN, 0.3, 0.3, Vec3(0.6, 0.0, 0.8),
+                                  Vec3(-0.8, 0.0, -0.6))) == 0.0
+    for alpha in (1e-4, 0.3, 1.0):
+        grads = jax.vmap(jax.grad(g1, argnums=(0, 1)), in_axes=(0, None))(ts, alpha)
+        for gr in grads:
+            assert np.all(np.isfinite(np.asarray(gr))), (alpha, grads)

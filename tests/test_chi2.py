@@ -21,13 +21,14 @@ spheres, the gnomonic plane for `parallel` where its clip line cuts the light), 
 
 Run with `-rA` to see every case's p-value, failure fraction and side counts.
 
-**Findings.** (1) Beckmann, visible normals: `pdf` = D·G1(wi)/(4 cos θi) with Mitsuba's
-rational fit of G1, but the sampler draws the exact visible-normal distribution, whose
-normaliser is the exact G1 (Smith, erf form): the reported pdf is the true density times
-G1_fit/G1_exact ∈ [0.9970, 1.0031] (constant per wi, so the chi-square shape tests pass
-and only the normalisation shows it; Mitsuba 3 has the same mismatch). Marked xfail
-(strict) here; using the exact G1 in the pdf makes them pass. (2) Sphere, `area`: a
-uniform point on the *whole* sphere; far-side points (not visible from `x`) are returned
+**Findings.** (1) Beckmann, visible normals: the sampler draws the exact visible-normal
+distribution, whose normaliser is the exact Smith G1 (erf form); with Mitsuba's rational fit
+of G1 in the pdf D·G1(wi)/(4 cos θi) (as Mitsuba 3 does), the reported pdf was the true
+density times G1_fit/G1_exact ∈ [0.9970, 1.0031] (constant per wi: the chi-square shape
+tests passed, only the normalisation showed it, e.g. a stratified ratio of 1.0026 for
+`cond-beckmann-1.0-85`). `bsdf.eval_pdf` now uses the exact G1 for the pdf (the BSDF value
+keeps the fit); these tests check it. (2) Sphere, `area`: a uniform point on the *whole*
+sphere; far-side points (not visible from `x`) are returned
 with pdf 0, i.e. as failures (probability `(1 + r/d) / 2`), and the pdf of a direction is
 that of its near-side (first) hit only. The `sphere-*-area` cases test the valid samples
 against this pdf (normalised to the visible fraction `(1 − r/d) / 2`); the
@@ -340,11 +341,6 @@ def _run(name):
 
 
 ALL_CASES = list(BSDF_CASES) + list(LIGHT_CASES)
-BECKMANN_G1 = ("the Beckmann visible-normal pdf D·G1(wi)/(4 cos θi) uses Mitsuba's rational "
-               "approximation of Smith's G1, while the sampler draws the exact visible-normal "
-               "distribution (normalised by the exact G1): pdf/true density = "
-               "G1_approx/G1_exact ∈ [0.9970, 1.0031]")
-NORM_XFAIL = {"cond-beckmann-1.0-85", "cond-beckmann-0.05-85"}  # resolved by N samples
 
 
 @pytest.mark.parametrize("name", ALL_CASES)
@@ -361,9 +357,7 @@ def test_chi2(name, record_property):
         assert side["pdf_mismatch_1e6"] <= 1e-4 * N, (name, side)
 
 
-@pytest.mark.parametrize("name", [
-    pytest.param(k, marks=pytest.mark.xfail(strict=True, reason=BECKMANN_G1))
-    if k in NORM_XFAIL else k for k in ALL_CASES])
+@pytest.mark.parametrize("name", ALL_CASES)
 def test_normalisation(name, record_property):
     _, counts, fine, coarse, side = _run(name)
     f = counts[NU * NV + 1] / N  # failed samples
@@ -386,8 +380,6 @@ def test_normalisation(name, record_property):
 STRAT_CASES = ["cond-ggx-1.0-45", "cond-ggx-1.0-85", "cond-ggx-0.3-85",
                "cond-beckmann-1.0-45", "cond-beckmann-1.0-85", "cond-beckmann-0.3-85",
                "cond-beckmann-0.05-85", "cond-beckmann-full-1.0-45", "plastic-beckmann-0.1-85"]
-STRAT_XFAIL = {"cond-beckmann-1.0-45", "cond-beckmann-1.0-85", "cond-beckmann-0.3-85",
-               "cond-beckmann-0.05-85", "plastic-beckmann-0.1-85"}
 
 
 @jax.jit
@@ -396,9 +388,7 @@ def _bsdf_fail_kernel(table, mid, wi, u):
     return jnp.sum(~((pdf > 0) & jnp.isfinite(pdf)))
 
 
-@pytest.mark.parametrize("name", [
-    pytest.param(k, marks=pytest.mark.xfail(strict=True, reason=BECKMANN_G1))
-    if k in STRAT_XFAIL else k for k in STRAT_CASES])
+@pytest.mark.parametrize("name", STRAT_CASES)
 def test_normalisation_stratified(name):
     """As `test_normalisation`, with P(fail) from a jittered m × m grid of the 2D sample
     (one point per stratum; the failure region has a smooth boundary, so the estimate's

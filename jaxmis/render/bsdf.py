@@ -184,6 +184,35 @@ def smith_g1(dist: int, au: Array, av: Array, v: Vec3, m: Vec3) -> Array:
     return jnp.where(V.dot(v, m) * v.z <= 0, 0.0, res)
 
 
+#: Beyond this `a = 1/(α tan θ)` the exact Beckmann Λ(a) is below 1e-300 (G1 = 1 exactly
+#: in float64); also keeps `1/sqrt(tan²)` finite (and its gradient) near normal incidence.
+_BECKMANN_A_MAX = 30.0
+
+
+def smith_g1_exact(dist: int, au: Array, av: Array, v: Vec3, m: Vec3) -> Array:
+    """The exact Smith $G_1(v, m) = \\chi^+(v\\cdot m\\, v_z) / (1 + \\Lambda(v))$.
+
+    Beckmann: $\\Lambda = (\\operatorname{erf}(a) - 1)/2 + e^{-a^2}/(2a\\sqrt\\pi)$ with
+    $a = 1/(\\alpha \\tan\\theta)$ ($\\alpha$ projected onto the azimuth of `v`), written as
+    $G_1 = 2a\\sqrt\\pi / (a\\sqrt\\pi\\,(1 + \\operatorname{erf} a) + e^{-a^2})$, which has
+    no division by `a` (grazing: `a → 0`, G1 → 0) and tends to 1 at normal incidence
+    (`a → ∞`, guarded with a double `where`). This is the normaliser of the visible-normal
+    distribution that `sample_visible_normal` draws, so the visible-normal pdf uses it;
+    the BSDF value keeps Mitsuba's rational fit (`smith_g1`), which differs by
+    G1_fit/G1_exact ∈ [0.9970, 1.0031]. GGX: `smith_g1` (already exact).
+    """
+    if dist != BECKMANN:
+        return smith_g1(dist, au, av, v, m)
+    xy2 = (au * v.x) ** 2 + (av * v.y) ** 2
+    z2 = v.z * v.z
+    # a² = z2 / xy2; "normal" where a ≤ A_MAX (then xy2 > 0), else G1 = 1
+    ok = (z2 > 0) & (xy2 * _BECKMANN_A_MAX ** 2 > z2)
+    a = jnp.sqrt(jnp.where(ok, z2, 1.0)) / jnp.sqrt(jnp.where(ok, xy2, 1.0))
+    sa = np.sqrt(np.pi) * a
+    res = jnp.where(ok, 2.0 * sa / (sa * (1.0 + erf(a)) + jnp.exp(-a * a)), 1.0)
+    return jnp.where(V.dot(v, m) * v.z <= 0, 0.0, res)
+
+
 def _sample_visible_11(dist: int, cos_theta_i: Array, ux: Array, uy: Array):
     """Slope sample of the alpha = 1 visible-normal distribution (Mitsuba)."""
     if dist == BECKMANN:
@@ -523,10 +552,12 @@ def _microfacet_terms(p: MaterialParams, wi: Vec3, wo: Vec3):
         D = ndf_eval(d, p.alpha_u, p.alpha_v, h)
         g1i = smith_g1(d, p.alpha_u, p.alpha_v, wi, h)
         g1o = smith_g1(d, p.alpha_u, p.alpha_v, wo, h)
-        return D, g1i, g1o
+        # the visible-normal pdf's normaliser: exact (Beckmann), not the fit of the value
+        g1i_pdf = g1i if d == GGX else smith_g1_exact(d, p.alpha_u, p.alpha_v, wi, h)
+        return D, g1i, g1o, g1i_pdf
 
-    D, g1i, g1o = _by_dist(p, terms)
-    return h, D, g1i, g1o
+    D, g1i, g1o, g1i_pdf = _by_dist(p, terms)
+    return h, D, g1i, g1o, g1i_pdf
 
 
 def _prob_specular(p: MaterialParams, t_i: Array) -> Array:
@@ -548,11 +579,12 @@ def eval_pdf(p: MaterialParams, wi: Vec3, wo: Vec3, *, want_value: bool = True,
     kinds = p.kinds
     micro = CONDUCTOR in kinds or PLASTIC in kinds
     if micro:
-        h, D, g1i, g1o = _microfacet_terms(p, wi, wo)
+        h, D, g1i, g1o, g1i_pdf = _microfacet_terms(p, wi, wo)
         wih = V.dot(wi, h)
         woh = V.dot(wo, h)
-        # visible-normal pdf, or the full-distribution one
-        pdf_vis = D * g1i * inv4ci
+        # visible-normal pdf (with the exact G1: the sampler's normaliser), or the
+        # full-distribution one
+        pdf_vis = D * g1i_pdf * inv4ci
         pdf_full = D * h.z * V.safe_div(0.25, woh)
         pdf_spec = jnp.where(p.sample_visible, pdf_vis, pdf_full)
         spec_base = D * g1i * g1o * inv4ci
