@@ -8,6 +8,7 @@ can produce such a point, so no sample ever needs a weight there). Values and gr
 finite for zero densities (double-`where`).
 """
 
+import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float, Int
 
@@ -37,10 +38,21 @@ def power(
     r"""Power heuristic $w_i = q_i^\beta / \sum_k q_k^\beta$ with $q_i = n_i p_i$.
 
     $q$ is first divided by its maximum so that large densities do not overflow $q^\beta$.
+    The maximum's own ratio is exactly 1: a computed $q_{\max}/q_{\max}$ may round below 1
+    (XLA compiles the division as a multiplication by the reciprocal), and for a huge
+    $\beta$ (say 1e300) its power would then underflow to 0 with every other one, leaving
+    weights that do not sum to one.
+
+    The weights are invariant to a common scale of $q$, so the scale $c = q_{\max}$ is held
+    constant for differentiation (exact gradients, and no $q/q_{\max}^2$ term, which
+    overflows for tiny densities); the maximum's ratio is $1 + (q - q)/c$, exactly 1 with
+    the derivative $1/c$.
     """
     q = jnp.asarray(counts) * jnp.asarray(pdfs)
-    q_max = jnp.max(q, axis=-1, keepdims=True)
-    ratio = _safe_divide(q, q_max)
+    q_max = jax.lax.stop_gradient(jnp.max(q, axis=-1, keepdims=True))
+    top = (q == q_max) & (q > 0)
+    ratio = jnp.where(top, 1.0 + _safe_divide(q - jax.lax.stop_gradient(q), q_max),
+                      _safe_divide(q, q_max))
     pos = ratio > 0
     scores = jnp.where(pos, jnp.where(pos, ratio, 1.0) ** beta, 0.0)
     return _normalize(scores)

@@ -54,6 +54,42 @@ def test_power_heuristic_does_not_overflow():
     np.testing.assert_allclose(w, [[1 / (1 + 0.3**4), 0.3**4 / (1 + 0.3**4), 0.0]])
 
 
+@pytest.mark.parametrize("beta", [1e300, 1e-300])
+def test_power_heuristic_extreme_beta(beta, key):
+    """β = 1e300 (the maximum heuristic in the limit) and 1e-300 (equal weights among the
+    positive densities): weights sum to one where any density is positive (a computed
+    q_max / q_max below 1 used to underflow to 0 for β = 1e300), finite gradients."""
+    p = jnp.concatenate([_pdfs(key, (20_000, 3)), jnp.array([[1e-300, 2e-300, 0.0],
+                                                              [2e300, 1e300, 1.0]])])
+    covered = jnp.any(p > 0, axis=-1)
+    for fn in (weights.power, jax.jit(weights.power, static_argnums=2)):
+        w = fn(p, COUNTS, beta)
+        total = jnp.sum(w, axis=-1)
+        assert jnp.all(jnp.isfinite(w)) and jnp.all(w >= 0)
+        np.testing.assert_allclose(total[covered], 1.0, atol=1e-12)
+        np.testing.assert_array_equal(total[~covered], 0.0)
+        assert jnp.all(jnp.where(p == 0, w, 0.0) == 0)
+    if beta > 1:  # all the weight on the largest q = n p (ties split; COUNTS = 1, 2, 1)
+        np.testing.assert_allclose(w[-2:], [[0.0, 1.0, 0.0], [0.5, 0.5, 0.0]])
+    else:  # equal weights among the positive densities
+        np.testing.assert_allclose(w[-2:], [[0.5, 0.5, 0.0], [1 / 3, 1 / 3, 1 / 3]])
+    g = jax.jacobian(lambda p: weights.power(p, COUNTS, beta))(p[-64:])
+    assert jnp.all(jnp.isfinite(g))
+
+
+def test_power_heuristic_gradients_scale_invariant():
+    """w(s q) = w(q), so ∂w/∂p at s p is (∂w/∂p at p) / s, also for s = 1e-300, where
+    q / q_max² would overflow; second-order gradients match finite differences."""
+    p = jnp.array([[0.3, 0.7, 0.1], [1.0, 0.5, 0.2]])
+    for beta in (0.5, 2.0, 3.0):
+        def fn(p, beta=beta):
+            return weights.power(p, COUNTS, beta)
+
+        check_grads(fn, (p,), order=2, modes=["fwd", "rev"])
+        jac = jax.jacobian(fn)(p)
+        np.testing.assert_allclose(jax.jacobian(fn)(p * 1e-300) * 1e-300, jac, atol=1e-14)
+
+
 def test_optimal_weights_sum_to_one_and_may_be_negative(key):
     k1, k2, k3 = jax.random.split(key, 3)
     p = _pdfs(k1)
