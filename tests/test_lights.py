@@ -452,3 +452,28 @@ def test_pdf_gradient_wrt_light_position(kind, tech):
 
     check_grads(jax.jit(f), (jnp.array([0.01, -0.02, 0.03]),), order=1, modes=("fwd", "rev"),
                 atol=1e-5, rtol=1e-5)
+
+
+def test_triangle_rejects_degenerate_naming_vertices():
+    """Collinear, repeated, float32-collinear, tiny and non-finite vertices are refused with
+    the vertices in the message; thin or small but well-defined triangles are accepted."""
+    bad = [
+        ([0, 0, 0], [1, 1, 1], [2, 2, 2]),  # collinear
+        ([0.5, 0.2, 1.0], [0.5, 0.2, 1.0], [1.0, 0.0, 1.0]),  # repeated vertex
+        ([1, 1, 1], [2, 2, 2], [3, 3, 3 + 1e-8]),  # area > 0 in float64, 0 in float32
+        ([0, 0, 0], [1, 0, 0], [2, 1e-7, 0]),  # sine 5e-8 at v0
+        ([0, 0, 0], [1e-16, 0, 0], [0, 1e-16, 0]),  # twice the area 1e-32
+        ([0, 0, 0], [1, 0, 0], [0, np.nan, 0]),
+    ]
+    for v0, v1, v2 in bad:
+        with pytest.raises(ValueError, match=r"triangle light with vertices v0=\(.*v2=\(.*"
+                                             "degenerate"):
+            L.triangle(v0, v1, v2)
+    f32 = np.asarray([[1, 1, 1], [2, 2, 2], [3, 3, 3 + 1e-8]], np.float32)
+    assert np.all(np.cross(f32[1] - f32[0], f32[2] - f32[0]) == 0)  # (the case above)
+    for v0, v1, v2 in (([0, 0, 0], [1, 0, 0], [2, 1e-5, 0]),  # sine 5e-6
+                       ([0, 0, 0], [1e-14, 0, 0], [0, 1e-14, 0]),  # twice the area 1e-28
+                       ([-0.5, -0.3, 1.0], [0.7, 0.1, 1.3], [0.0, 0.6, 0.8])):
+        light = L.triangle(v0, v1, v2)
+        assert light.kind == L.TRIANGLE
+        np.testing.assert_allclose(light.e2, np.subtract(v2, v0))

@@ -103,12 +103,28 @@ def rectangle(p0, e1, e2, radiance=1.0) -> Light:
     return Light(RECTANGLE, _v3(p0), _v3(e1), _v3(e2), 0.0, _v3(radiance))
 
 
+#: `triangle` refuses `|e1 × e2| ≤ max(TRIANGLE_MIN_SINE · |e1| |e2|, TRIANGLE_MIN_CROSS)`:
+#: (nearly) collinear edges, whose normal and area a float32 kernel cannot compute, and
+#: areas below 1e-30 (the scene loader's test of emitter triangles).
+TRIANGLE_MIN_SINE = 1e-6
+TRIANGLE_MIN_CROSS = 2e-30
+
+
 def triangle(v0, v1, v2, radiance=1.0) -> Light:
-    """Triangle `(v0, v1, v2)`; emits along `(v1 − v0) × (v2 − v0)`."""
+    """Triangle `(v0, v1, v2)`; emits along `(v1 − v0) × (v2 − v0)`. Raises `ValueError`
+    for a degenerate triangle (see `TRIANGLE_MIN_SINE`)."""
     a0, a1, a2 = (np.asarray(_v3(v)) for v in (v0, v1, v2))
-    if np.linalg.norm(np.cross(a1 - a0, a2 - a0)) == 0:
-        raise ValueError("triangle: degenerate (zero area)")
-    return Light(TRIANGLE, _v3(v0), _v3(a1 - a0), _v3(a2 - a0), 0.0, _v3(radiance))
+    e1, e2 = a1 - a0, a2 - a0
+    cross = float(np.linalg.norm(np.cross(e1, e2)))
+    bound = max(TRIANGLE_MIN_SINE * float(np.linalg.norm(e1) * np.linalg.norm(e2)),
+                TRIANGLE_MIN_CROSS)
+    if not cross > bound:  # also NaN
+        raise ValueError(
+            f"triangle light with vertices v0={_v3(v0)}, v1={_v3(v1)}, v2={_v3(v2)} is "
+            f"degenerate: |e1 × e2| = {cross:.3g} <= {bound:.3g} (collinear or zero-area "
+            "vertices; the sine of its angle at v0 must exceed "
+            f"{TRIANGLE_MIN_SINE:g} and twice its area {TRIANGLE_MIN_CROSS:g})")
+    return Light(TRIANGLE, _v3(v0), _v3(e1), _v3(e2), 0.0, _v3(radiance))
 
 
 def sphere(center, radius: float, radiance=1.0) -> Light:
