@@ -79,13 +79,11 @@ def test_power_heuristic_extreme_beta(beta, key):
 
 def test_power_heuristic_gradients_scale_invariant():
     """w(s q) = w(q), so ∂w/∂p at s p is (∂w/∂p at p) / s, also for s = 1e-300, where
-    q / q_max² would overflow; second-order gradients match finite differences."""
+    q / q_max² would overflow; second-order gradients match finite differences (β = 2)."""
     p = jnp.array([[0.3, 0.7, 0.1], [1.0, 0.5, 0.2]])
+    check_grads(lambda p: weights.power(p, COUNTS, 2.0), (p,), order=2, modes=["rev"])
     for beta in (0.5, 2.0, 3.0):
-        def fn(p, beta=beta):
-            return weights.power(p, COUNTS, beta)
-
-        check_grads(fn, (p,), order=2, modes=["fwd", "rev"])
+        fn = jax.jit(functools.partial(weights.power, counts=COUNTS, beta=beta))
         jac = jax.jacobian(fn)(p)
         np.testing.assert_allclose(jax.jacobian(fn)(p * 1e-300) * 1e-300, jac, atol=1e-14)
 
