@@ -411,8 +411,8 @@ def test_nan_material_samples_dropped_and_counted():
     scene = H.rect_scene(plane_material=dataclasses.replace(B.diffuse(0.5),
                                                             reflectance=(math.nan,) * 3))
     spp = 4
-    res = render(scene, RenderConfig(strategy="single", techniques=("spherical",), spp=spp),
-                 progress=False)
+    res = render(scene, RenderConfig(strategy="single", techniques=("spherical",), spp=spp,
+                                     max_nonfinite=1.0), progress=False)
     assert res.stats["nonfinite_samples"] == spp * H.WIDTH * H.HEIGHT
     assert "warning" in res.stats
     assert np.all(np.isfinite(res.image))
@@ -430,7 +430,7 @@ def test_nan_light_samples_dropped_not_averaged():
     shapes = dark_scene.shapes[:-1] + (dataclasses.replace(dark_scene.shapes[-1],
                                                            emitter=emitter),)
     nan_scene = dataclasses.replace(dark_scene, shapes=shapes)
-    cfg = RenderConfig(strategy="balance", techniques=TRIPLE, spp=8)
+    cfg = RenderConfig(strategy="balance", techniques=TRIPLE, spp=8, max_nonfinite=1.0)
     with_nan = render(nan_scene, cfg, progress=False)
     dark = render(dark_scene, cfg, progress=False)
     bad = with_nan.stats["nonfinite_samples"]

@@ -97,7 +97,19 @@ def add_render_parser(subparsers) -> None:
                    help="fan: passes per ridge batch (default 4)")
     p.add_argument("--ridge", type=real(0, MAX_RIDGE), help="fan: ridge weight lambda (default 1)")
     p.add_argument("--layers", action="store_true",
-                   help="also write per-pixel alpha, weights and variance estimates")
+                   help="also write per-pixel alpha, weights, variance estimates and "
+                   "non-finite sample counts")
+    p.add_argument("--max-nonfinite", type=real(0, 1), default=1e-3,
+                   help="fail (status 2, no output) when more than this fraction of the samples "
+                   "is non-finite (default 1e-3); the message names their materials and lights")
+    p.add_argument("--checkpoint", type=output_file, metavar="PATH",
+                   help="write the render's state to PATH (+ PATH.json) periodically, at the "
+                   "end and when interrupted")
+    p.add_argument("--checkpoint-every", type=real(0, low_open=True), default=60.0,
+                   metavar="SECONDS", help="seconds between checkpoints (default 60)")
+    p.add_argument("--resume", metavar="PATH",
+                   help="continue the render checkpointed at PATH (same scene, options and "
+                   "seed; --spp is the new total)")
     p.add_argument("--out", required=True, type=_output, help="output .exr, .npy or .png")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=run_render)
@@ -119,9 +131,11 @@ def _render(args) -> int:
     config = RenderConfig(
         strategy=make_strategy(args.strategy, **options), techniques=args.techniques,
         light_selection=args.light_selection, spp=args.spp, time_budget=args.time_budget,
-        seed=args.seed, resolution=args.resolution, layers=args.layers)
+        seed=args.seed, resolution=args.resolution, layers=args.layers,
+        max_nonfinite=args.max_nonfinite)
     scene = load_any_scene(args.scene)
-    result = render(scene, config, progress=not args.quiet)
+    result = render(scene, config, progress=not args.quiet, checkpoint=args.checkpoint,
+                    checkpoint_seconds=args.checkpoint_every, resume=args.resume)
     meta = io.run_metadata(seed=args.seed, config={"scene": args.scene, **result.stats["config"]})
     write_render(result, args.out, {"run": meta})
     s = result.stats

@@ -18,6 +18,7 @@ Shading uses the geometric normal (flat shading).
 """
 
 import dataclasses
+import functools
 from typing import NamedTuple
 
 import jax
@@ -36,23 +37,31 @@ BSDF = "bsdf"
 TECHNIQUES = (BSDF,) + L.TECHNIQUES
 LIGHT_SELECTIONS = ("uniform", "power", "all")
 RANDOMS_PER_SLOT = 3
+#: light selection 'all' refuses to make more technique slots than this (the per-pixel
+#: systems of the optimal strategies grow with the square of the slots, their solves cubed)
+MAX_ALL_SLOTS = 16
 
 
 @dataclasses.dataclass(frozen=True)
 class TechniqueSet:
     """The sampling techniques of one render, one sample of each per pass.
 
-    `names[i]` is 'bsdf' or a light technique; `lights[i]` is the light a technique is bound
-    to under light selection 'all' (one technique per light), else None (the light is picked
-    by the selection pmf).
+    `names[i]` is 'bsdf' or a light technique; `lights[i]` is the light group (emitting shape)
+    a technique is bound to under light selection 'all' (one technique per group), else None
+    (the light is picked by the selection pmf). `groups[g]` is the range `(start, stop)` of
+    the lights of group `g` (a mesh emitter is one light per triangle; a bound slot picks
+    one of its group's lights by `SceneArrays.group_pmf`).
     """
 
     names: tuple[str, ...]
     lights: tuple[int | None, ...]
     light_kinds: tuple[int, ...]  # kind code of every light of the scene
+    groups: tuple[tuple[int, int], ...]
 
     @staticmethod
-    def build(names, light_selection: str, light_kinds) -> "TechniqueSet":
+    def build(names, light_selection: str, light_kinds, groups=None) -> "TechniqueSet":
+        """`groups`: light index ranges `(start, stop)` covering the lights in order
+        (default: one group per light)."""
         names = tuple(names)
         unknown = [t for t in names if t not in TECHNIQUES]
         if unknown or not names:
@@ -63,15 +72,28 @@ class TechniqueSet:
         if light_selection not in LIGHT_SELECTIONS:
             raise ValueError(f"light selection {light_selection!r}: expected one of "
                              f"{', '.join(LIGHT_SELECTIONS)}")
-        slots, bound, num_lights = [], [], len(light_kinds)
+        num_lights = len(light_kinds)
+        groups = (tuple((i, i + 1) for i in range(num_lights)) if groups is None
+                  else tuple((int(a), int(b)) for a, b in groups))
+        if light_selection == "all":
+            light_techniques = sum(t != BSDF for t in names)
+            total = len(names) + light_techniques * (len(groups) - 1)
+            if total > MAX_ALL_SLOTS:
+                raise ValueError(
+                    f"light selection 'all' would make {total} technique slots "
+                    f"({light_techniques} light technique(s) x {len(groups)} lights"
+                    f"{' + bsdf' if BSDF in names else ''}; at most {MAX_ALL_SLOTS}); use "
+                    "'uniform' or 'power'")
+        slots, bound = [], []
         for t in names:
             if t != BSDF and light_selection == "all":
-                slots += [t] * num_lights
-                bound += list(range(num_lights))
+                slots += [t] * len(groups)
+                bound += list(range(len(groups)))
             else:
                 slots.append(t)
                 bound.append(None)
-        return TechniqueSet(tuple(slots), tuple(bound), tuple(int(k) for k in light_kinds))
+        return TechniqueSet(tuple(slots), tuple(bound), tuple(int(k) for k in light_kinds),
+                            groups)
 
     @property
     def labels(self) -> tuple[str, ...]:
@@ -93,6 +115,7 @@ class SceneArrays(NamedTuple):
     materials: B.MaterialParams  # [M]
     lights: L.LightParams  # [L]
     selection: Array  # [L] light-selection pmf
+    group_pmf: Array  # [L] pmf of each light within its group (`TechniqueSet.groups`), by area
 
 
 class Shading(NamedTuple):
@@ -103,6 +126,7 @@ class Shading(NamedTuple):
     n: Vec3  # geometric normal
     wi: Vec3  # toward the camera, local frame
     material: Array  # [K] material id at the camera hit
+    emitter: Array  # [K] light at the camera hit (-1: none)
     emission: RGB  # directly visible emission
     directions: tuple[Vec3, ...]  # [S] sampled directions (world)
     light: tuple[Array, ...]  # [S] sampled light per light slot (-1 for BSDF slots)
@@ -174,7 +198,8 @@ def shade(scene: SceneArrays, techniques: TechniqueSet, origins: Vec3, dirs: Vec
     (`u[3 s + i]`: slot `s`'s `i`-th random number)."""
     valid, x, n = _surface(scene, prim, origins, dirs)
     w_cam = V.neg(dirs)
-    emission = _emission(scene, techniques, _prim_lookup(scene.prim_light, prim), dirs, x, valid)
+    emitter = jnp.where(valid, _prim_lookup(scene.prim_light, prim), -1)
+    emission = _emission(scene, techniques, emitter, dirs, x, valid)
     frame = frame_from_normal(n)
     wi = to_local(frame, w_cam)
     material_id = _prim_lookup(scene.prim_material, prim).clip(0)
@@ -196,15 +221,20 @@ def shade(scene: SceneArrays, techniques: TechniqueSet, origins: Vec3, dirs: Vec
             # gathered parameters: sampling every light and selecting costs more here
             ls = L.sample(name, _gather_lights(scene, idx), x, n, u1, u2)
         else:
-            idx = jnp.full(prim.shape, bound, jnp.int32)
-            ls = L.sample(name, _gather_lights(scene, bound), x, n, u1, u2)
+            start, stop = techniques.groups[bound]
+            if stop - start == 1:
+                idx = jnp.full(prim.shape, start, jnp.int32)
+                ls = L.sample(name, _gather_lights(scene, start), x, n, u1, u2)
+            else:  # a light of the group by area, then a point on it
+                idx = start + L.select_light(scene.group_pmf[start:stop], u0)[0]
+                ls = L.sample(name, _gather_lights(scene, idx), x, n, u1, u2)
         directions.append(ls.w)
         light.append(idx)
         points.append(ls.y)
         dists.append(ls.dist)
         oks.append(valid & (ls.pdf > 0))
-    return Shading(valid, x, n, wi, material_id, emission, tuple(directions), tuple(light),
-                   tuple(points), tuple(dists), tuple(oks))
+    return Shading(valid, x, n, wi, material_id, emitter, emission, tuple(directions),
+                   tuple(light), tuple(points), tuple(dists), tuple(oks))
 
 
 def rays_of(sh: Shading, techniques: TechniqueSet, eps: float):
@@ -235,7 +265,7 @@ def rays_of(sh: Shading, techniques: TechniqueSet, eps: float):
 class Evaluation(NamedTuple):
     """Samples of one pass: `f[k, s, c]`, `pdfs[k, s, i]` (technique `i`'s density at slot
     `s`'s sample; where `f = 0` only slot `s`'s own, see `weights.isolate_zero_samples`) and
-    `bad[k]`, the samples with non-finite values (dropped: zero f, failed samples).
+    `bad[k, s]`, the samples with non-finite values (dropped: zero f, failed samples).
 
     `evaluate` returns the components as tuples of `[K]` arrays and `stack_evaluation`
     assembles the arrays. Keep them in separate jitted calls: stacking inside the kernel lets
@@ -251,14 +281,16 @@ class Evaluation(NamedTuple):
 def evaluate(scene: SceneArrays, techniques: TechniqueSet, sh: Shading, hit_prim, visible,
              eps: float):
     """Integrand and every technique's density at each slot's sample, as
-    `(f, pdfs)`: `f[s]` an `RGB`, `pdfs[s][i]` arrays `[K]`.
+    `(f, pdfs, blame)`: `f[s]` an `RGB`, `pdfs[s][i]` arrays `[K]`; `blame[s]` `[K]` names
+    what a non-finite sample comes from: the light it reached where the light's radiance,
+    densities or sampled direction are non-finite, else -1 (the camera hit's material).
 
     `hit_prim[s]` `[S, K]`: closest primitive of slot `s`'s ray (used for BSDF slots);
     `visible[s]`: slot `s`'s light sample is unoccluded (used for light slots).
     """
     frame = frame_from_normal(sh.n)
     material = _gather_materials(scene, sh.material)
-    fs, pdf_rows = [], []
+    fs, pdf_rows, blame = [], [], []
     for s, name in enumerate(techniques.names):
         w = sh.directions[s]
         if name == BSDF:
@@ -273,26 +305,35 @@ def evaluate(scene: SceneArrays, techniques: TechniqueSet, sh: Shading, hit_prim
         value, p_bsdf = B.eval_pdf(material, sh.wi, to_local(frame, w))
         keep = sh.ok[s] & sh.valid
         fs.append(RGB(*(jnp.where(keep, c, 0.0) for c in V.rgb_mul(radiance, value))))
-        row = []
+        # first hit: a light technique's density is that of the light `light` times its
+        # probability under the slot's selection; the density is shared by the slots of
+        # one technique (one per group under 'all')
+        densities, row = {}, []
+        at = jnp.maximum(light, 0)
         for name_j, bound_j in zip(techniques.names, techniques.lights):
             if name_j == BSDF:
                 row.append(jnp.where(keep, p_bsdf, 0.0))
                 continue
+            if name_j not in densities:
+                densities[name_j] = _for_light(
+                    scene, techniques, light,
+                    lambda params, name_j=name_j: L.pdf(name_j, params, sh.x, sh.n, w, y))
             if bound_j is None:
-                density = _for_light(scene, techniques, light, lambda params, name_j=name_j:
-                                     L.pdf(name_j, params, sh.x, sh.n, w, y))
-                weight = scene.selection[jnp.maximum(light, 0)]
+                weight = scene.selection[at]
             else:
-                density = L.pdf(name_j, _gather_lights(scene, bound_j), sh.x, sh.n, w, y)
-                weight = (light == bound_j).astype(density.dtype)
-            row.append(jnp.where(keep & (light >= 0), weight * density, 0.0))
+                start, stop = techniques.groups[bound_j]
+                weight = jnp.where((light >= start) & (light < stop), scene.group_pmf[at], 0.0)
+            row.append(jnp.where(keep & (light >= 0), weight * densities[name_j], 0.0))
         pdf_rows.append(tuple(row))
-    return tuple(fs), tuple(pdf_rows)
+        light_finite = functools.reduce(jnp.logical_and, [
+            jnp.isfinite(a) for a in (*radiance, *w, *densities.values())])
+        blame.append(jnp.where(light_finite, -1, light))
+    return tuple(fs), tuple(pdf_rows), tuple(blame)
 
 
 def stack_evaluation(parts) -> Evaluation:
-    """The arrays of `evaluate`'s output, non-finite samples dropped and counted."""
-    fs, pdf_rows = parts
+    """The arrays of `evaluate`'s output, non-finite samples dropped and marked."""
+    fs, pdf_rows, _ = parts
     f = jnp.stack([jnp.stack(c, axis=-1) for c in fs], axis=1)
     pdfs = jnp.stack([jnp.stack(r, axis=-1) for r in pdf_rows], axis=1)
     good = jnp.all(jnp.isfinite(f), axis=-1) & jnp.all(jnp.isfinite(pdfs), axis=-1)
@@ -300,4 +341,4 @@ def stack_evaluation(parts) -> Evaluation:
     pdfs = jnp.where(good[..., None], pdfs, 0.0)
     # occluded, failed and dropped samples: only their own technique has density there
     pdfs = isolate_zero_samples(pdfs, f, jnp.arange(pdfs.shape[1]))
-    return Evaluation(f, pdfs, jnp.sum(~good, axis=-1))
+    return Evaluation(f, pdfs, ~good)

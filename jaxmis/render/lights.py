@@ -201,6 +201,16 @@ def selection_pmf(table: LightTable, mode: str = "uniform") -> Array:
     raise ValueError(f"unknown light-selection mode {mode!r}; expected 'uniform' or 'power'")
 
 
+def group_pmf(table: LightTable, groups) -> Array:
+    """Each light's probability within its group `(start, stop)` (the triangles of one
+    emitting mesh), proportional to its area."""
+    area = np.asarray(light_area(table.params), np.float64)
+    pmf = np.zeros_like(area)
+    for start, stop in groups:
+        pmf[start:stop] = area[start:stop] / area[start:stop].sum()
+    return jnp.asarray(pmf, table.params.radius.dtype)
+
+
 def select_light(pmf: Array, u: Array) -> tuple[Array, Array, Array]:
     """Pick a light index per sample from `pmf` with uniform `u`; returns
     `(idx, pmf[idx], u_reused)` where `u_reused` is `u` rescaled to `[0, 1)` within the

@@ -76,12 +76,21 @@ class Static(NamedTuple):
     devices: int = 1  # the samples are split in this many equal shards, one per device
 
 
+class NonFinite(NamedTuple):
+    """Samples dropped as non-finite (a pass draws, per pixel, the camera sample with its
+    directly visible emission and one sample per technique slot), and what they came from."""
+
+    pixels: jax.Array  # [K] per pixel
+    materials: jax.Array  # [M] by the camera hit's material
+    lights: jax.Array  # [L] by the light with non-finite radiance, density or direction
+
+
 class PassResult(NamedTuple):
     tile: int
     pass_index: int
-    evaluation: Evaluation  # [K, S, 3], [K, S, N], [K]
-    emission: jax.Array  # [K, 3] directly visible emission
-    bad: jax.Array  # scalar: samples dropped as non-finite
+    evaluation: Evaluation  # [K, S, 3], [K, S, N], [K, S]
+    emission: jax.Array  # [K, 3] directly visible emission (non-finite values dropped)
+    nonfinite: NonFinite
 
 
 def _samples(cam, seed, pass0, pixels, st: Static):
@@ -176,18 +185,33 @@ def _evaluate_embree(arrays: SceneArrays, sh, tri_prim, tri_t, tri_blocked, *, s
     return parts
 
 
-@functools.partial(jax.jit, static_argnames=("npasses", "devices"))
-def _finish(parts, emission, *, npasses: int, devices: int):
-    """Stacked evaluations, emission and dropped-sample counts, one per pass."""
+@functools.partial(jax.jit, static_argnames=("npasses", "devices", "num_materials",
+                                             "num_lights"))
+def _finish(parts, sh, *, npasses: int, devices: int, num_materials: int, num_lights: int):
+    """Stacked evaluations, emission and `NonFinite` counts, one per pass."""
     ev = stack_evaluation(parts)
+    emission = jnp.stack(sh.emission, -1)
+    emission_ok = jnp.all(jnp.isfinite(emission), -1)
+    emission = jnp.where(emission_ok[:, None], emission, 0.0)
+    emission_bad = (~emission_ok).astype(jnp.int32)
+    blame = jnp.stack(parts[2], -1)  # [K, S]
+    by_light = (ev.bad & (blame >= 0)).astype(jnp.int32)
+    by_material = jnp.sum(ev.bad & (blame < 0), -1, dtype=jnp.int32)
 
     def per_pass(a):  # (device, pass, pixel) -> pass, (device, pixel)
         a = a.reshape(devices, npasses, -1, *a.shape[1:]).swapaxes(0, 1)
-        return tuple(a.reshape(npasses, -1, *a.shape[3:]))
+        return a.reshape(npasses, -1, *a.shape[3:])
 
-    bad = per_pass(ev.bad)
-    return (tuple(Evaluation(*x) for x in zip(per_pass(ev.f), per_pass(ev.pdfs), bad)),
-            per_pass(jnp.stack(emission, -1)), tuple(jnp.sum(b) for b in bad))
+    rows = jnp.arange(npasses)[:, None]
+    materials = jnp.zeros((npasses, num_materials), jnp.int32).at[
+        rows, per_pass(sh.material)].add(per_pass(by_material))
+    lights = jnp.zeros((npasses, num_lights), jnp.int32).at[
+        rows[..., None], per_pass(jnp.maximum(blame, 0))].add(per_pass(by_light))
+    lights = lights.at[rows, per_pass(jnp.maximum(sh.emitter, 0))].add(per_pass(emission_bad))
+    pixels = per_pass(jnp.sum(ev.bad, -1, dtype=jnp.int32) + emission_bad)
+    evs = zip(per_pass(ev.f), per_pass(ev.pdfs), per_pass(ev.bad))
+    return (tuple(Evaluation(*x) for x in evs), tuple(per_pass(emission)),
+            tuple(NonFinite(*x) for x in zip(pixels, materials, lights)))
 
 
 def _static(p: PreparedScene, npasses: int, devices: int = 1) -> Static:
@@ -294,7 +318,7 @@ class Pipeline:
         if self.p.in_kernel:
             start = time.perf_counter()
             parts, sh, *_ = _in_kernel_pass(self.arrays, *args, self.st)
-            out = _finish(parts, sh.emission, npasses=self.st.npasses, devices=self.st.devices)
+            out = self._finish(parts, sh)
             if self.sync:
                 jax.block_until_ready(out)
             self.timing["jax"] += time.perf_counter() - start
@@ -304,12 +328,17 @@ class Pipeline:
             timing = {"embree": 0.0, "jax": 0.0}
             parts, sh, _ = _trace_embree(self.p, self.arrays, *args, self.st, timing)
             start = time.perf_counter()
-            out = _finish(parts, sh.emission, npasses=self.st.npasses, devices=self.st.devices)
+            out = self._finish(parts, sh)
             jax.block_until_ready(out)
             timing["jax"] += time.perf_counter() - start
             return out, timing
 
         return self._pool.submit(work) if self._pool else work()
+
+    def _finish(self, parts, sh):
+        a = self.arrays
+        return _finish(parts, sh, npasses=self.st.npasses, devices=self.st.devices,
+                       num_materials=a.materials.kind.shape[0], num_lights=a.lights.kind.shape[0])
 
     def _collect(self, handle):
         if self.p.in_kernel:

@@ -27,6 +27,8 @@ class PreparedScene:
     camera: PerspectiveCamera
     techniques: TechniqueSet
     in_kernel: bool  # intersect inside the kernels (small scenes) rather than with Embree
+    material_names: tuple[str, ...]  # per material id: the shapes that use it
+    light_names: tuple[str, ...]  # per light group (`techniques.groups`): its shape's name
 
 
 def _lights_of(shape) -> list:
@@ -42,6 +44,10 @@ def _lights_of(shape) -> list:
             e1, e2 = e2, e1
         return [L.rectangle(v[0], e1, e2, radiance)]
     return [L.triangle(*tri, radiance) for tri in v[shape.mesh.faces]]
+
+
+def _shape_name(shape, scene) -> str:
+    return repr(shape.name) if shape.name else f"shape {scene.shapes.index(shape)}"  # 1st equal
 
 
 def prepare(scene: Scene, config, dtype=jnp.float32) -> PreparedScene:
@@ -65,19 +71,23 @@ def prepare(scene: Scene, config, dtype=jnp.float32) -> PreparedScene:
         np.array([material_id[meshes[k].material] for k in source], np.int32),
         np.array([material_id[s.material] for s in spheres], np.int32)])
     prim_light = np.full(num_tri + len(spheres), -1, np.int32)
-    light_list = []
+    light_list, groups, light_names = [], [], []
     for k, shape in enumerate(meshes):  # shapes by position: equal shapes may repeat
         if shape.emitter is not None:
             faces = np.flatnonzero(source == k)
             prim_light[faces] = len(light_list) + (0 if shape.rectangle else np.arange(len(faces)))
+            groups.append((len(light_list), len(light_list) + len(_lights_of(shape))))
+            light_names.append(_shape_name(shape, scene))
             light_list += _lights_of(shape)
     for k, shape in enumerate(spheres):
         if shape.emitter is not None:
             prim_light[num_tri + k] = len(light_list)
+            groups.append((len(light_list), len(light_list) + 1))
+            light_names.append(_shape_name(shape, scene))
             light_list += _lights_of(shape)
     table = L.LightTable.from_list(light_list, dtype=dtype)
     techniques = TechniqueSet.build(config.techniques, config.light_selection,
-                                    [light.kind for light in light_list])
+                                    [light.kind for light in light_list], groups)
     if "parallel" in techniques.names and spheres and any(s.emitter for s in spheres):
         raise ValueError("technique 'parallel' does not apply to sphere lights (it projects "
                          "polygonal lights only); use 'spherical' or 'area' for this scene")
@@ -90,7 +100,7 @@ def prepare(scene: Scene, config, dtype=jnp.float32) -> PreparedScene:
         centers=jnp.asarray(sph.centers, dtype), radii=jnp.asarray(sph.radii, dtype),
         prim_material=jnp.asarray(prim_material), prim_light=jnp.asarray(prim_light),
         materials=B.MaterialTable.from_list(materials, dtype=dtype).params,
-        lights=table.params, selection=selection)
+        lights=table.params, selection=selection, group_pmf=L.group_pmf(table, groups))
     width, height = config.resolution or (scene.sensor.width, scene.sensor.height)
     camera = PerspectiveCamera(width, height, scene.sensor.fov, scene.sensor.fov_axis,
                                scene.sensor.to_world)
@@ -98,4 +108,9 @@ def prepare(scene: Scene, config, dtype=jnp.float32) -> PreparedScene:
         raise ValueError(f"intersect {config.intersect!r}: expected one of {', '.join(INTERSECT)}")
     in_kernel = (config.intersect == "kernel" or config.intersect == "auto"
                  and num_tri <= IN_KERNEL_MAX_TRIANGLES)
-    return PreparedScene(tracer, arrays, camera, techniques, in_kernel)
+    users = [[] for _ in materials]
+    for s in scene.shapes:
+        users[material_id[s.material]].append(_shape_name(s, scene))
+    material_names = tuple(", ".join(u) for u in users)
+    return PreparedScene(tracer, arrays, camera, techniques, in_kernel, material_names,
+                         tuple(light_names))

@@ -8,8 +8,11 @@ turned into kernel arrays and a tracer by `prepare.prepare`.
 """
 
 import dataclasses
+import hashlib
+import json
 import os
 import time
+from pathlib import Path
 from typing import NamedTuple
 
 import jax
@@ -17,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm import tqdm
 
+from .. import io
 from .integrator import SceneArrays, evaluate, shade, stack_evaluation
 from .passes import Pipeline, pass_samples, trace_pass
 from .prepare import PreparedScene, prepare
@@ -49,6 +53,7 @@ class RenderConfig:
     layers: bool = False
     threads: int | None = None
     intersect: str = "auto"  # 'kernel' (small scenes), 'embree' or 'auto' (by triangle count)
+    max_nonfinite: float = 1e-3  # fraction of non-finite samples above which render() raises
 
     def __post_init__(self):
         if isinstance(self.strategy, str):
@@ -92,18 +97,32 @@ def _status_counts(status: np.ndarray) -> dict:
     return {s.name: int(np.sum(status == s)) for s in SolveStatus}
 
 
-def render(scene: Scene, config: RenderConfig, *, progress: bool = True) -> RenderResult:
+def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
+           checkpoint=None, checkpoint_seconds: float = 60.0, resume=None) -> RenderResult:
     """Render `scene` with `config`; see `RenderConfig`.
 
     Strategies that solve per-pixel systems report in `stats['solve_status']` how many
     pixels' solves were OK, RANK_DEFICIENT (dependent techniques dropped: an exact
     least-squares solution) or FAILED (the pixel falls back to the strategy's documented
     fallback, and its `status` layer says so).
+
+    Non-finite samples are dropped and counted per pixel (layer `nonfinite`) and by material
+    and light (`stats['nonfinite_sources']`); above `config.max_nonfinite` of all samples the
+    render raises, naming the materials and lights they came from.
+
+    `checkpoint` (a path): the accumulated state is written there (`.npz` plus a `.json`
+    sidecar, atomically) every `checkpoint_seconds`, at the end and on an interrupt, at the
+    last pass every tile has finished (a film that fits one tile takes all its passes in
+    one kernel call, so its only such point is the end). `resume` (a checkpoint path)
+    continues that render (same scene, configuration and seed; spp the new total): the
+    image equals an uninterrupted render's.
     """
     if config.spp is not None and config.time_budget is not None:
         raise ValueError("give spp or time_budget, not both")
     if config.time_budget is not None and not config.time_budget > 0:
         raise ValueError(f"time budget must be positive, got {config.time_budget}")
+    if not 0 <= config.max_nonfinite <= 1:
+        raise ValueError(f"max_nonfinite must be in [0, 1], got {config.max_nonfinite}")
     spp = config.spp if config.spp is not None else scene.sensor.spp
     strategy = config.strategy
     check_strategy(strategy, config.techniques)
@@ -118,20 +137,34 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True) -> Rend
     pixels_total = cam.num_pixels
     dtype = prepared.arrays.radii.dtype
     _check_memory(pixels_total, strategy, counts, config.layers, dtype)
+    key = _checkpoint_key(scene, config, prepared)
+    layout = _Layout.of(strategy, counts, dtype, pixels_total)
+    hist = (jnp.zeros(len(prepared.material_names), jnp.int32),
+            jnp.zeros(len(prepared.arrays.selection), jnp.int32))
+    start_passes, loaded = 0, None
+    if resume is not None:
+        start_passes, loaded = _read_checkpoint(resume, key, layout, hist)
+        if config.time_budget is None and start_passes > spp:
+            raise ValueError(f"resume: {resume} holds {start_passes} passes, more than spp "
+                             f"= {spp}")
     pipeline = Pipeline(prepared, config.seed, config.tile_pixels, devices=config.threads,
-                        total_passes=spp if config.time_budget is None else None)
+                        total_passes=(max(spp - start_passes, 1)
+                                      if config.time_budget is None else None))
     tile, n_tiles = pipeline.tile, pipeline.n_tiles
-    states = [pipeline.place(strategy.init(counts, (tile,), 3, dtype)) for _ in range(n_tiles)]
-    emission = [pipeline.place(jnp.zeros((tile, 3), dtype)) for _ in range(n_tiles)]
-    bad = []
-    timing = {"strategy": 0.0}
+    if loaded is None:
+        acc = [pipeline.place(_zero_tile(strategy, counts, tile, dtype))
+               for _ in range(n_tiles)]
+    else:
+        acc = [pipeline.place(layout.tile_of(loaded[0], t, tile)) for t in range(n_tiles)]
+        hist = loaded[1]
+    timing = {"strategy": 0.0, "checkpoint": 0.0}
     # Compile every kernel on a discarded pass first, so timings and time budgets measure
     # rendering only; time a finalize of every tile, which a time budget must leave room for.
     compile_start = time.perf_counter()
     warm = pipeline.warm_up()
-    warm_state = strategy.add(counts, states[0], warm.evaluation.pdfs, warm.evaluation.f)
+    warm_state = strategy.add(counts, acc[0][0], warm.evaluation.pdfs, warm.evaluation.f)
     jax.block_until_ready((strategy.finalize(counts, warm_state),
-                           _add(emission[0], warm.emission)))
+                           _add((acc[0][1:], hist), _tile_increment(warm))))
     pipeline.timing = {k: 0.0 for k in pipeline.timing}
     compile_seconds = time.perf_counter() - compile_start
     s0 = time.perf_counter()
@@ -139,63 +172,99 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True) -> Rend
     finalize_seconds = (time.perf_counter() - s0) * n_tiles
     least = max(strategy.min_iterations, 2)
     start = time.perf_counter()
-    passes = 0
-    with tqdm(total=None if config.time_budget else spp, unit="pass", disable=not progress,
-              desc=f"{scene.name} {strategy.name}") as bar:
-        while True:
-            if config.time_budget is None:
-                if passes >= spp:
+    passes = start_passes
+    done = [passes] * n_tiles  # passes added per tile
+    snapshot = (passes, list(acc), hist) if loaded is not None else None
+    last_write = start
+
+    def save(snap):
+        s0 = time.perf_counter()
+        _write_checkpoint(checkpoint, key, snap, layout)
+        timing["checkpoint"] += time.perf_counter() - s0
+
+    with tqdm(total=None if config.time_budget else spp, initial=passes, unit="pass",
+              disable=not progress, desc=f"{scene.name} {strategy.name}") as bar:
+        try:
+            while True:
+                if config.time_budget is None:
+                    if passes >= spp:
+                        break
+                    count = spp - passes
+                elif (passes >= least and passes % strategy.granule == 0
+                      and time.perf_counter() - start + finalize_seconds >= config.time_budget):
                     break
-                count = spp
-            elif (passes >= least and passes % strategy.granule == 0
-                  and time.perf_counter() - start + finalize_seconds >= config.time_budget):
-                break
-            else:
-                count = pipeline.passes_per_call
-            for res in pipeline.run(passes, count):
-                t, ev = res.tile, res.evaluation
-                s0 = time.perf_counter()
-                states[t] = strategy.add(counts, states[t], ev.pdfs, ev.f)
-                timing["strategy"] += time.perf_counter() - s0  # dispatch; the work is queued
-                emission[t] = _add(emission[t], res.emission)
-                bad.append(res.bad)
-                if t == n_tiles - 1:
-                    bar.update(1)
-                    rate = (res.pass_index + 1) * pixels_total / (time.perf_counter() - start)
-                    bar.set_postfix(Msamples_s=f"{rate / 1e6:.2f}")
-            passes += count
+                else:
+                    count = pipeline.passes_per_call
+                for res in pipeline.run(passes, count):
+                    t, ev = res.tile, res.evaluation
+                    s0 = time.perf_counter()
+                    state = strategy.add(counts, acc[t][0], ev.pdfs, ev.f)
+                    timing["strategy"] += time.perf_counter() - s0  # dispatch; work is queued
+                    rest, hist = _add((acc[t][1:], hist), _tile_increment(res))
+                    acc[t] = (state, *rest)
+                    done[t] = res.pass_index + 1
+                    if t == n_tiles - 1:
+                        bar.update(1)
+                        rate = ((res.pass_index + 1 - start_passes) * pixels_total
+                                / (time.perf_counter() - start))
+                        bar.set_postfix(Msamples_s=f"{rate / 1e6:.2f}")
+                    if checkpoint is not None and done.count(done[t]) == n_tiles:
+                        snapshot = (done[t], list(acc), hist)
+                        if time.perf_counter() - last_write >= checkpoint_seconds:
+                            save(snapshot)
+                            last_write = time.perf_counter()
+                passes += count
+        except KeyboardInterrupt:
+            if checkpoint is not None and snapshot is not None:
+                save(snapshot)
+            raise
+    if checkpoint is not None:
+        save((passes, acc, hist))
     s0 = time.perf_counter()
-    jax.block_until_ready(states)
+    jax.block_until_ready(acc)
     timing["strategy"] += time.perf_counter() - s0
-    bad = int(sum(int(b) for b in bad))
     s0 = time.perf_counter()
     images, layer_parts = [], []
-    for state in states:
+    for state, *_ in acc:
         est = strategy.finalize(counts, state)
         images.append(np.asarray(est.value))
         layer_parts.append({k: np.asarray(v) for k, v in est.layers.items()})
     timing["strategy"] += time.perf_counter() - s0
     wall = time.perf_counter() - start
-    emission = np.concatenate([np.asarray(e, np.float64) for e in emission])
-    image = (np.concatenate(images)[:pixels_total] + emission[:pixels_total] / passes)
+    emission = np.concatenate([np.asarray(a[1], np.float64) for a in acc])[:pixels_total]
+    nonfinite = np.concatenate([np.asarray(a[2]) for a in acc])[:pixels_total]
+    image = np.concatenate(images)[:pixels_total] + emission / passes
     image = image.reshape(cam.height, cam.width, 3).astype(np.float32)
     all_layers = {k: np.concatenate([lp[k] for lp in layer_parts])[:pixels_total]
-                  for k in layer_parts[0]}
+                  for k in layer_parts[0]} | {"nonfinite": nonfinite}
     layers = {k: v.reshape((cam.height, cam.width) + v.shape[1:]).astype(np.float32)
               for k, v in all_layers.items()} if config.layers else {}
+    bad = int(nonfinite.sum())
+    sources = _nonfinite_sources(prepared, *(np.asarray(h) for h in hist))
+    samples = passes * pixels_total * (len(tech) + 1)
+    if bad > config.max_nonfinite * samples:
+        top = sorted(((n, f"{kind} {name}") for kind in sources
+                      for name, n in sources[kind].items()), reverse=True)
+        raise ValueError(
+            f"{bad} of {samples} samples ({bad / samples:.3g}) were non-finite, more than "
+            f"max_nonfinite = {config.max_nonfinite:g}; they came from "
+            + ", ".join(f"{what} ({n})" for n, what in top[:3])
+            + (f" and {len(top) - 3} more" if len(top) > 3 else ""))
     stats = {
         "scene": scene.name, "source": scene.source, "strategy": strategy.name,
         "techniques": list(config.techniques), "technique_slots": list(tech.labels),
         "light_selection": config.light_selection, "spp": passes, "seed": config.seed,
         "resolution": [cam.width, cam.height], "wall_seconds": wall,
-        "samples_per_second": passes * pixels_total / wall,
+        "samples_per_second": (passes - start_passes) * pixels_total / wall,
         "phase_seconds": {**pipeline.timing, **timing}, "compile_seconds": compile_seconds,
         "intersection": "kernel" if prepared.in_kernel else "embree",
         "passes_per_call": pipeline.passes_per_call,
-        "nonfinite_samples": bad,
+        "nonfinite_samples": bad, "nonfinite_sources": sources,
         "config": dataclasses.asdict(config) | {"strategy": {
             "name": strategy.name, **dataclasses.asdict(strategy)}},
     }
+    if resume is not None:
+        stats["resumed_from_spp"] = start_passes
     warnings = []
     if bad:
         warnings.append(f"{bad} samples had non-finite values and were dropped")
@@ -209,7 +278,117 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True) -> Rend
     return RenderResult(image, layers, stats)
 
 
-_add = jax.jit(jnp.add)
+def _nonfinite_sources(prepared: PreparedScene, materials, lights) -> dict:
+    """Non-finite sample counts by material (named by its shapes) and light (its shape)."""
+    by_group = [int(lights[a:b].sum()) for a, b in prepared.techniques.groups]
+    return {"material of": {n: int(c) for n, c in zip(prepared.material_names, materials) if c},
+            "light": {n: c for n, c in zip(prepared.light_names, by_group) if c}}
+
+
+def _tile_increment(res):
+    """What a pass adds to a tile's emission and non-finite counts, and to the histograms."""
+    nf = res.nonfinite
+    return (res.emission, nf.pixels), (nf.materials, nf.lights)
+
+
+# ------------------------------------------------------------------------------ checkpoints
+#
+# A checkpoint holds every tile's accumulators (strategy state, emission, non-finite counts)
+# stitched into per-image arrays, so that it does not depend on the tile size or the thread
+# count, plus the non-finite histograms. `<path>` is the arrays (npz), `<path>.json` what
+# must match to resume and the number of passes.
+
+CHECKPOINT_VERSION = 1
+
+
+def _zero_tile(strategy: Strategy, counts, tile: int, dtype):
+    return (strategy.init(counts, (tile,), 3, dtype), jnp.zeros((tile, 3), dtype),
+            jnp.zeros(tile, jnp.int32))
+
+
+class _Layout(NamedTuple):
+    """A tile's accumulators: tree structure, which leaves are per pixel (leading axis), and
+    the image-wide leaves' shapes and dtypes."""
+
+    tree: object
+    per_pixel: list
+    image: list
+
+    @staticmethod
+    def of(strategy: Strategy, counts, dtype, num_pixels: int) -> "_Layout":
+        one, two, image = (jax.eval_shape(lambda n=n: _zero_tile(strategy, counts, n, dtype))
+                           for n in (1, 2, num_pixels))
+        return _Layout(jax.tree.structure(one), [a.shape != b.shape for a, b in zip(
+            jax.tree.leaves(one), jax.tree.leaves(two))], jax.tree.leaves(image))
+
+    def tile_of(self, leaves, t: int, tile: int):
+        """Tile `t`'s accumulators from the image-wide `leaves` (padding pixels repeat the
+        last pixel, as the pipeline's do)."""
+        rows = np.minimum(np.arange(t * tile, (t + 1) * tile), self.image[0].shape[0] - 1)
+        return jax.tree.unflatten(self.tree, [jnp.asarray(a[rows] if p else a)
+                                              for a, p in zip(leaves, self.per_pixel)])
+
+    def image_of(self, acc) -> list:
+        """The image-wide leaves of the tiles' accumulators `acc`."""
+        tiles = [jax.tree.leaves(a) for a in acc]
+        n = self.image[0].shape[0]
+        return [np.concatenate([np.asarray(t[i]) for t in tiles])[:n] if p
+                else np.asarray(tiles[0][i]) for i, p in enumerate(self.per_pixel)]
+
+
+def _checkpoint_key(scene: Scene, config: RenderConfig, prepared: PreparedScene) -> dict:
+    """What a resumed render must share with the checkpointed one (JSON-normalised)."""
+    digest = hashlib.sha256()
+    for leaf in jax.tree.leaves((prepared.arrays, prepared.camera.kernel_params(
+            prepared.arrays.radii.dtype))):
+        a = np.asarray(leaf)
+        digest.update(f"{a.dtype}{a.shape}".encode())
+        digest.update(np.ascontiguousarray(a).tobytes())
+    strategy = config.strategy
+    return json.loads(io.json_text({
+        "scene": scene.name, "scene_digest": digest.hexdigest(),
+        "strategy": {"name": strategy.name, **dataclasses.asdict(strategy)},
+        "techniques": list(config.techniques), "technique_slots": list(prepared.techniques.labels),
+        "light_selection": config.light_selection, "seed": config.seed,
+        "resolution": [prepared.camera.width, prepared.camera.height]}))
+
+
+def _write_checkpoint(path, key: dict, snapshot, layout: _Layout) -> None:
+    passes, acc, hist = snapshot
+    leaves = layout.image_of(acc) + [np.asarray(h) for h in hist]
+    path = Path(path)
+    with io.atomic_paths(path, path.with_name(path.name + ".json")) as (npz, meta):
+        with open(npz, "wb") as file:
+            np.savez(file, *leaves)
+        meta.write_text(io.json_text({"version": CHECKPOINT_VERSION, "passes": passes,
+                                      "leaves": len(leaves), **key}), encoding="utf-8")
+
+
+def _read_checkpoint(path, key: dict, layout: _Layout, hist):
+    """`(passes, (image-wide leaves, histograms))` of the checkpoint at `path`; raises unless
+    it was written by a render with the same `key` (and holds arrays like `layout`'s and
+    `hist`)."""
+    path = Path(path)
+    try:
+        meta = json.loads(path.with_name(path.name + ".json").read_text(encoding="utf-8"))
+        with np.load(path) as npz:
+            leaves = [npz[f"arr_{i}"] for i in range(meta["leaves"])]
+    except (OSError, ValueError, KeyError) as error:
+        raise ValueError(f"resume: cannot read the checkpoint {path}: {error}") from None
+    if meta.get("version") != CHECKPOINT_VERSION:
+        raise ValueError(f"resume: {path} is not a checkpoint of this version")
+    differ = [k for k in key if meta.get(k) != key[k]]
+    if differ:
+        raise ValueError(f"resume: {path} was written by a different render ({', '.join(differ)}"
+                         " differ)")
+    like = layout.image + list(hist)
+    if len(leaves) != len(like) or any(a.shape != b.shape or a.dtype != b.dtype
+                                       for a, b in zip(leaves, like)):
+        raise ValueError(f"resume: {path} holds arrays unlike this render's")
+    return int(meta["passes"]), (leaves[:-2], tuple(jnp.asarray(h) for h in leaves[-2:]))
+
+
+_add = jax.jit(lambda a, b: jax.tree.map(jnp.add, a, b))
 
 
 def fixed_intersection_estimate(prepared: PreparedScene, pixels, seed: int, pass_index: int = 0,
