@@ -141,7 +141,8 @@ def test_nan_light_counted_per_pixel_and_named():
                        rf"\({bad}\)$"):
         render(nan_light_scene(), NAN_CFG, progress=False)
     # below the threshold: a warning only
-    fine = render(nan_light_scene(), dataclasses.replace(NAN_CFG, max_nonfinite=(bad + 0.5) / SAMPLES),
+    fine = render(nan_light_scene(),
+                  dataclasses.replace(NAN_CFG, max_nonfinite=(bad + 0.5) / SAMPLES),
                   progress=False)
     assert "non-finite" in fine.stats["warning"]
 

@@ -12,6 +12,7 @@ import hashlib
 import json
 import os
 import time
+import zipfile
 from pathlib import Path
 from typing import NamedTuple
 
@@ -73,7 +74,7 @@ def _check_memory(pixels: int, strategy: Strategy, counts, layers: bool, dtype) 
         return sum(leaf.size * leaf.dtype.itemsize for leaf in jax.tree.leaves(tree))
 
     state = jax.eval_shape(lambda: strategy.init(counts, (1,), 3, dtype))
-    per_pixel = size(state) + 4 * 3 + 8 * 3
+    per_pixel = size(state) + 4 * 3 + 8 * 3 + 4  # + image, emission, non-finite counts
     if layers:
         per_pixel += size(jax.eval_shape(lambda s: strategy.finalize(counts, s).layers, state))
     need = pixels * per_pixel
@@ -111,9 +112,9 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
     render raises, naming the materials and lights they came from.
 
     `checkpoint` (a path): the accumulated state is written there (`.npz` plus a `.json`
-    sidecar, atomically) every `checkpoint_seconds`, at the end and on an interrupt, at the
-    last pass every tile has finished (a film that fits one tile takes all its passes in
-    one kernel call, so its only such point is the end). `resume` (a checkpoint path)
+    sidecar, atomically) every `checkpoint_seconds`, at the end and on an interrupt, as of
+    the last pass every tile has finished (a film much smaller than `tile_pixels` takes
+    several passes per kernel call, up to all of them). `resume` (a checkpoint path)
     continues that render (same scene, configuration and seed; spp the new total): the
     image equals an uninterrupted render's.
     """
@@ -373,7 +374,7 @@ def _read_checkpoint(path, key: dict, layout: _Layout, hist):
         meta = json.loads(path.with_name(path.name + ".json").read_text(encoding="utf-8"))
         with np.load(path) as npz:
             leaves = [npz[f"arr_{i}"] for i in range(meta["leaves"])]
-    except (OSError, ValueError, KeyError) as error:
+    except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile) as error:
         raise ValueError(f"resume: cannot read the checkpoint {path}: {error}") from None
     if meta.get("version") != CHECKPOINT_VERSION:
         raise ValueError(f"resume: {path} is not a checkpoint of this version")
