@@ -47,7 +47,8 @@ def _lights_of(shape) -> list:
 
 
 def _shape_name(shape, scene) -> str:
-    return repr(shape.name) if shape.name else f"shape {scene.shapes.index(shape)}"  # 1st equal
+    """The shape's name, quoted, or (unnamed) its position in the scene."""
+    return repr(shape.name) if shape.name else f"shape {scene.shapes.index(shape)}"
 
 
 def prepare(scene: Scene, config, dtype=jnp.float32) -> PreparedScene:
