@@ -36,7 +36,7 @@ from jaxmis.io import run_metadata, write_json, write_text
 from jaxmis.mitsuba import load_scene, save_scene
 from jaxmis.render import passes as P
 from jaxmis.render.prepare import IN_KERNEL_MAX_TRIANGLES, prepare
-from jaxmis.render.render import RenderConfig, render, strategy_of
+from jaxmis.render.render import RenderConfig, render
 from jaxmis.render.rng import seed_word
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -116,7 +116,7 @@ def budget(name, width=256, height=256, passes=4) -> dict:
         cfg = _config(scene, intersect=mode)
         p = prepare(scene, cfg)
         pipe = P.Pipeline(p, 0, cfg.tile_pixels, devices=1, sync=True)
-        strategy = strategy_of(cfg, len(p.techniques), cfg.techniques)
+        strategy, counts = cfg.strategy, (1,) * len(p.techniques)
         st, arrays, tracer = pipe.st, pipe.arrays, p.tracer
         tech = st.techniques
         times = {}
@@ -160,21 +160,21 @@ def budget(name, width=256, height=256, passes=4) -> dict:
                                       rd[s], rt[s])
                 parts = stage("spheres + evaluate", P._evaluate_embree, arrays, sh, hp, ht, bl,
                               st=st)
-            evs, ems, _ = stage("stack (finish)", P._finish, parts, sh.emission,
-                                npasses=st.npasses, devices=1)
+            evs, ems, _ = stage("stack (finish)", pipe._finish, parts, sh)
             return evs[0]
 
-        states = [strategy.init(pipe.tile, jnp.float32) for _ in range(pipe.n_tiles)]
+        states = [strategy.init(counts, (pipe.tile,), 3, jnp.float32)
+                  for _ in range(pipe.n_tiles)]
         for tile in range(pipe.n_tiles):  # compile
             ev = one_pass(0, tile)
-            jax.block_until_ready(strategy.add_pass(states[tile], ev.pdfs, ev.f, 0))
+            jax.block_until_ready(strategy.add(counts, states[tile], ev.pdfs, ev.f))
         times.clear()
         start = time.perf_counter()
         for i in range(passes):
             for tile in range(pipe.n_tiles):
                 ev = one_pass(i + 1, tile)
-                states[tile] = stage("strategy", strategy.add_pass, states[tile], ev.pdfs,
-                                     ev.f, i)
+                states[tile] = stage("strategy", strategy.add, counts, states[tile], ev.pdfs,
+                                     ev.f)
         wall = time.perf_counter() - start
         times = {k: v / passes for k, v in times.items()}
         times["Python, dispatch"] = wall / passes - sum(times.values())

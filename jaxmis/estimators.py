@@ -388,7 +388,8 @@ class OptimalIndependent(Strategy):
         estimate = _mis_estimate(counts, pdfs, f)  # = n^T b_t
         return state | {
             "n": state["n"] + 1, "A": state["A"] + even * A, "b": state["b"] + odd * b,
-            "u": state["u"] + even * u, "uu": state["uu"] + even * u[..., :, None] * u[..., None, :],
+            "u": state["u"] + even * u,
+            "uu": state["uu"] + even * u[..., :, None] * u[..., None, :],
             "sum": state["sum"] + odd * estimate, "sq": state["sq"] + odd * estimate**2}
 
     @functools.partial(jax.jit, static_argnums=(0, 1))

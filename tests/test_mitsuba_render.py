@@ -29,6 +29,7 @@ import warnings
 
 import numpy as np
 import pytest
+import scipy.stats
 
 mi = pytest.importorskip("mitsuba")
 try:
@@ -134,13 +135,16 @@ def test_block_stats_detects_a_bias():
 
 
 OPTIMAL = ("optimal", "optimal-progressive", "optimal-trained", "optimal-indep")
+# image-mean bound: 3 sigma per comparison, Sidak-corrected to a 1 % family-wise false-alarm
+# rate over the len(CASES) x len(OPTIMAL) = 12 comparisons: |z| < 3.34
+MEAN_Z = float(-scipy.stats.norm.ppf((1 - 0.99 ** (1 / (len(CASES) * len(OPTIMAL)))) / 2))
 
 
 @pytest.mark.parametrize("strategy", OPTIMAL)
 @pytest.mark.parametrize("name", sorted(CASES))
 def test_optimal_strategies_match_mitsuba(name, strategy):
     """Every optimal strategy (bsdf + the scene's light technique, at the power heuristic's
-    spp) against Mitsuba's image: the image mean within 3 sigma (sigma from the per-pixel
+    spp) against Mitsuba's image: the image mean within MEAN_Z sigma (sigma from the per-pixel
     variance across batches of both renderers) and every block as in `test_block_means_match`.
     The scenes hold occluders, spheres sampled by cone, lights sampled by area over rough
     conductors and plastic: the cases where optimal MIS needs every technique's density."""
@@ -151,7 +155,7 @@ def test_optimal_strategies_match_mitsuba(name, strategy):
     sigma = np.sqrt((jx.var(0, ddof=1).sum() / len(jx) + ref.var(0, ddof=1).sum() / len(ref))
                     / pixels**2)
     diff = jx.mean() - ref.mean()
-    assert abs(diff) < 3 * sigma, (
+    assert abs(diff) < MEAN_Z * sigma, (
         f"{name} {strategy}: image mean {jx.mean():.6g} vs Mitsuba {ref.mean():.6g} "
         f"({diff / ref.mean():+.3%}, {diff / sigma:+.1f} sigma)")
     assert_blocks_match(f"{name} {strategy}", jx, ref)

@@ -286,7 +286,8 @@ class Pipeline:
         cam = prepared.camera
         self.num_pixels = cam.num_pixels
         cpus = jax.devices("cpu")
-        n_dev = max(1, min(devices or len(cpus), len(cpus), -(-self.num_pixels // MIN_DEVICE_PIXELS)))
+        n_dev = max(1, min(devices or len(cpus), len(cpus),
+                           -(-self.num_pixels // MIN_DEVICE_PIXELS)))
         self.tile = -(-min(tile_pixels, self.num_pixels) // n_dev) * n_dev
         self.n_tiles = -(-self.num_pixels // self.tile)
         batch = max(1, min(tile_pixels // self.tile, MAX_PASSES_PER_CALL))
