@@ -361,8 +361,8 @@ class Pipeline:
     def run(self, first_pass: int, count: int):
         """`PassResult`s of passes `first_pass .. first_pass + count - 1` for every tile."""
         n = self.st.npasses
-        items = [(t, p0) for p0 in range(first_pass, first_pass + count, n)
-                 for t in range(self.n_tiles)]
+        items = ((t, p0) for p0 in range(first_pass, first_pass + count, n)
+                 for t in range(self.n_tiles))
         pending = collections.deque()
         for item in items:
             pending.append((item, self._item(*item)))
