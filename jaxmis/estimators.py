@@ -74,10 +74,6 @@ def _positive_int(name: str, value) -> None:
         raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
 
 
-def _zeros(shape, dtype):
-    return jnp.zeros(shape, dtype)
-
-
 def _mean_and_variance(total, squares, n):
     """Mean of `n` iid estimates and the variance of that mean (NaN for n < 2)."""
     mean = total / jnp.maximum(n, 1)
@@ -150,8 +146,6 @@ class Strategy(abc.ABC):
     """A combination strategy: its parameters, and `init` / `add` / `finalize`."""
 
     name: ClassVar[str]
-    #: the number of iterations must be a multiple of this (Fan et al.'s batches)
-    granule: ClassVar[int] = 1
 
     def check(self, iterations: int) -> None:
         """Raise unless `iterations` suits the strategy (call before any work starts)."""
@@ -163,8 +157,13 @@ class Strategy(abc.ABC):
     def min_iterations(self) -> int:
         return 1
 
+    @property
+    def granule(self) -> int:
+        """The number of iterations must be a multiple of this (Fan et al.'s batches)."""
+        return 1
+
     def _base_state(self, counts, batch, channels, dtype) -> dict:
-        z = functools.partial(_zeros, dtype=dtype)
+        z = functools.partial(jnp.zeros, dtype=dtype)
         return {"n": jnp.zeros((), jnp.int32), "sum": z(batch + (channels,)),
                 "sq": z(batch + (channels,))}
 
@@ -211,7 +210,7 @@ class Heuristic(Strategy):
 
     def init(self, counts, batch, channels, dtype):
         return self._base_state(counts, batch, channels, dtype) | {
-            "weight": _zeros(batch + (len(counts),), dtype)}
+            "weight": jnp.zeros(batch + (len(counts),), dtype)}
 
     def _add(self, counts, state, pdfs, f):
         own = _own(self.weights(pdfs, jnp.asarray(counts, pdfs.dtype)), technique_index(counts))
@@ -309,7 +308,7 @@ class WeightFunction(Heuristic):
 
 def _solving_state(counts, batch, channels, dtype) -> dict:
     n = len(counts)
-    return {"A": _zeros(batch + (n, n), dtype), "b": _zeros(batch + (n, channels), dtype)}
+    return {"A": jnp.zeros(batch + (n, n), dtype), "b": jnp.zeros(batch + (n, channels), dtype)}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -336,7 +335,7 @@ class Optimal(Strategy):
     def init(self, counts, batch, channels, dtype):
         return (self._base_state(counts, batch, channels, dtype)
                 | _solving_state(counts, batch, channels, dtype)
-                | {"f2": _zeros(batch + (channels,), dtype)})
+                | {"f2": jnp.zeros(batch + (channels,), dtype)})
 
     def _add(self, counts, state, pdfs, f):
         A, b = _system(counts, pdfs, f, self.ab, self.beta)
@@ -378,7 +377,7 @@ class OptimalIndependent(Strategy):
         n = len(counts)
         return (self._base_state(counts, batch, channels, dtype)
                 | _solving_state(counts, batch, channels, dtype)
-                | {"u": _zeros(batch + (n,), dtype), "uu": _zeros(batch + (n, n), dtype)})
+                | {"u": jnp.zeros(batch + (n,), dtype), "uu": jnp.zeros(batch + (n, n), dtype)})
 
     def _add(self, counts, state, pdfs, f):
         A, b = _system(counts, pdfs, f)
@@ -425,7 +424,7 @@ class OptimalProgressive(Strategy):
     def init(self, counts, batch, channels, dtype):
         return (self._base_state(counts, batch, channels, dtype)
                 | _solving_state(counts, batch, channels, dtype)
-                | {"alpha": _zeros(batch + (len(counts), channels), dtype)})
+                | {"alpha": jnp.zeros(batch + (len(counts), channels), dtype)})
 
     def _add(self, counts, state, pdfs, f):
         state = _add_estimate(state, _cv_estimate(counts, pdfs, f, state["alpha"]))
@@ -463,7 +462,7 @@ class OptimalTrained(Strategy):
     def init(self, counts, batch, channels, dtype):
         return (self._base_state(counts, batch, channels, dtype)
                 | _solving_state(counts, batch, channels, dtype)
-                | {"alpha": _zeros(batch + (len(counts), channels), dtype)})
+                | {"alpha": jnp.zeros(batch + (len(counts), channels), dtype)})
 
     def _add(self, counts, state, pdfs, f):
         def training(state):
@@ -507,7 +506,7 @@ class Fan(Strategy):
         _finite("ridge", self.ridge, low=0.0, low_inclusive=True)
 
     @property
-    def granule(self) -> int:  # type: ignore[override]
+    def granule(self) -> int:
         return self.batch
 
     def check(self, iterations):
@@ -519,7 +518,8 @@ class Fan(Strategy):
     def init(self, counts, batch, channels, dtype):
         n = len(counts)
         return self._base_state(counts, batch, channels, dtype) | {
-            "gram": _zeros(batch + (n, n), dtype), "rhs": _zeros(batch + (n, channels), dtype)}
+            "gram": jnp.zeros(batch + (n, n), dtype),
+            "rhs": jnp.zeros(batch + (n, channels), dtype)}
 
     def _add(self, counts, state, pdfs, f):
         batch_counts = tuple(c * self.batch for c in counts)
