@@ -1,0 +1,276 @@
+"""Tables, the claim-by-claim report and flip-books from `paper_study.py`'s raw results.
+
+Errors against each variant's reference (the mean of its chunks), per render:
+- relMSE = mean over pixels and channels of (x - ref)² / (ref² + 1e-2), minus the reference's
+  own contribution mean(var_ref / (ref² + 1e-2)) (var_ref from the spread of its chunks);
+- median pixel error = median over pixels of the channel mean of |x - ref| / sqrt(ref² + 1e-2).
+Over seeds: mean ± standard error. Ratios of means carry delta-method standard errors.
+
+The decomposition (`fixed-camera`, `unoccluded` variants) splits a method's relMSE into the
+pixel footprint (full − fixed-camera: the variance of the pixel's integrand over the camera
+jitter, the same for every unbiased weighting, so no MIS weight removes it), visibility
+(fixed-camera − unoccluded) and the unoccluded directional integrand (unoccluded).
+
+Writes `<results>/report.md`, `<results>/index.html` and `<results>/<scene>.html` (flip-books,
+checked with `experiments/check_html.py`).
+
+Usage: python experiments/paper_report.py [--results results/paper]
+"""
+
+import argparse
+import html
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from flipbook import write_flipbook
+from jaxmis import io as jio
+from jaxmis.render.output import read_exr
+
+EPS = 1e-2
+SP, US, BSP = "spherical,parallel", "area,spherical", "bsdf,spherical,parallel"
+SHORT = {SP: "S+P", US: "U+S", BSP: "B+S+P", "bsdf,spherical": "B+S",
+         "bsdf,area,spherical": "B+U+S"}
+
+
+class Reference:
+    def __init__(self, folder: Path):
+        chunks = np.stack([np.load(p) for p in sorted(folder.glob("chunk*.npy"))])
+        self.image = chunks.mean(0)
+        self.chunks = len(chunks)
+        var = chunks.var(0, ddof=1) / len(chunks)
+        self.own_relmse = float(np.mean(var / (self.image**2 + EPS)))
+
+    def errors(self, image: np.ndarray) -> dict:
+        d = image - self.image
+        rel = np.abs(d) / np.sqrt(self.image**2 + EPS)
+        return {"relmse": float(np.mean(d**2 / (self.image**2 + EPS))) - self.own_relmse,
+                "median": float(np.median(rel.mean(-1)))}
+
+
+def image_of(path: Path) -> tuple[np.ndarray, dict]:
+    if path.suffix == ".npy":
+        return np.load(path), {}
+    channels = read_exr(path)
+    return channels["RGB"], channels
+
+
+def mean_se(values) -> tuple[float, float]:
+    v = np.asarray(values, float)
+    return float(v.mean()), float(v.std(ddof=1) / math.sqrt(len(v))) if len(v) > 1 else math.nan
+
+
+def ratio(a, b) -> tuple[float, float]:
+    """(mean_a / mean_b, its delta-method standard error) from (mean, se) pairs."""
+    r = a[0] / b[0]
+    return r, abs(r) * math.hypot(a[1] / a[0], b[1] / b[0])
+
+
+def collect(results: Path) -> dict:
+    """scene -> variant -> budget -> techniques -> method -> summary over seeds."""
+    out = {}
+    for study_file in sorted(results.glob("*/study.json")):
+        scene_dir = study_file.parent
+        study = json.loads(study_file.read_text())
+        scene = out.setdefault(scene_dir.name, {"study": study})
+        for variant in study["variants"]:
+            ref = Reference(scene_dir / variant / "reference")
+            scene.setdefault("references", {})[variant] = ref
+            for budget_dir in sorted(p for p in (scene_dir / variant).iterdir()
+                                     if p.name.startswith("equal-")):
+                for runs in sorted({p.parent for p in budget_dir.rglob("seed*.*")
+                                    if p.suffix in (".exr", ".npy")}):
+                    rel = runs.relative_to(budget_dir).parts
+                    techniques, method = (rel if len(rel) == 2 else ("mitsuba", rel[0]))
+                    files = sorted(p for p in runs.glob("seed*") if p.suffix in (".exr", ".npy"))
+                    errs, walls, spps = [], [], []
+                    for f in files:
+                        errs.append(ref.errors(image_of(f)[0]))
+                        meta = json.loads(f.with_name(f.name + ".json").read_text())
+                        walls.append(meta["wall_seconds"])
+                        spps.append(meta["spp"])
+                    scene.setdefault(variant, {}).setdefault(budget_dir.name, {}).setdefault(
+                        techniques, {})[method] = {
+                        "relmse": mean_se([e["relmse"] for e in errs]),
+                        "median": mean_se([e["median"] for e in errs]),
+                        "seconds": float(np.mean(walls)), "spp": float(np.mean(spps)),
+                        "seeds": len(files), "first": files[0]}
+    return out
+
+
+def fmt(ms, digits=3) -> str:
+    m, s = ms
+    return f"{m:.{digits}g} ± {s:.1g}" if math.isfinite(s) else f"{m:.{digits}g}"
+
+
+def budget_table(scene: dict, budget: str) -> list[str]:
+    rows = scene["full"].get(budget, {})
+    lines = ["| techniques | method | spp | s | relMSE | × vs power (same set) | median err |",
+             "|---|---|---|---|---|---|---|"]
+    for techniques, by_method in rows.items():
+        base = by_method.get("power") or rows.get(scene["study"]["technique_sets"][0],
+                                                  {}).get("power")
+        for method, r in by_method.items():
+            gain = ratio(base["relmse"], r["relmse"]) if base else (math.nan, math.nan)
+            lines.append(f"| {SHORT.get(techniques, techniques)} | {method} | {r['spp']:.0f} | "
+                         f"{r['seconds']:.2f} | {fmt(r['relmse'])} | {fmt(gain, 2)} | "
+                         f"{fmt(r['median'])} |")
+    return lines
+
+
+def decomposition(scene: dict) -> dict:
+    """techniques -> method -> {footprint, visibility, directional, full} relMSE means."""
+    out = {}
+    for techniques in scene.get("unoccluded", {}).get("equal-spp", {}):
+        for method in scene["unoccluded"]["equal-spp"][techniques]:
+            full, fixed, unocc = (scene[v]["equal-spp"][techniques][method]["relmse"][0]
+                                  for v in ("full", "fixed-camera", "unoccluded"))
+            out.setdefault(techniques, {})[method] = {
+                "full": full, "footprint": full - fixed, "visibility": fixed - unocc,
+                "directional": unocc, "fixed": fixed}
+    return out
+
+
+def decomposition_table(dec: dict) -> list[str]:
+    lines = ["| techniques | method | full | footprint | visibility | directional | "
+             "footprint share |", "|---|---|---|---|---|---|---|"]
+    for techniques, by_method in dec.items():
+        for method, d in by_method.items():
+            lines.append(f"| {SHORT.get(techniques, techniques)} | {method} | {d['full']:.3g} | "
+                         f"{d['footprint']:.3g} | {d['visibility']:.3g} | "
+                         f"{d['directional']:.3g} | {d['footprint'] / d['full']:.0%} |")
+    return lines
+
+
+def gain(scene, budget, techniques, method, base="power", variant="full"):
+    rows = scene.get(variant, {}).get(budget, {}).get(techniques, {})
+    if method not in rows or base not in rows:
+        return None
+    return ratio(rows[base]["relmse"], rows[method]["relmse"])
+
+
+def best_single(scene, budget, techniques):
+    rows = scene["full"].get(budget, {}).get(techniques, {})
+    singles = {m: r for m, r in rows.items() if m.startswith("single-")}
+    if not singles:
+        return None, None
+    name = min(singles, key=lambda m: singles[m]["relmse"][0])
+    return name, ratio(singles[name]["relmse"], rows["optimal"]["relmse"])
+
+
+def claims(data: dict) -> list[str]:
+    """The paper's claims, each with our number and the measured reason for a difference."""
+    g = lambda x: "n/a" if x is None else f"{x[0]:.2f}× ± {x[1]:.2f}"  # noqa: E731
+    lines = ["| claim (paper) | scene | ours | why it differs (measured) |", "|---|---|---|---|"]
+    for name, scene in data.items():
+        if SP not in scene["full"].get("equal-time", {}):
+            continue
+        dec = decomposition(scene).get(SP, {})
+        why = ""
+        if "power" in dec and "optimal" in dec:
+            p, o = dec["power"], dec["optimal"]
+            why = (f"footprint {p['footprint'] / p['full']:.0%} of power's relMSE (no weighting "
+                   f"removes it); fixed camera sample: {p['fixed'] / o['fixed']:.2f}×; "
+                   f"unoccluded: {p['directional'] / o['directional']:.2f}×")
+        single, single_gain = best_single(scene, "equal-time", SP)
+        lines += [
+            f"| optimal S+P vs power: 10× (dining room), 9× (staircase) at equal time | {name} | "
+            f"{g(gain(scene, 'equal-time', SP, 'optimal'))} (equal spp "
+            f"{g(gain(scene, 'equal-spp', SP, 'optimal'))}) | {why} |",
+            f"| optimal S+P vs best single technique: 3.4× | {name} | {g(single_gain)} "
+            f"(best single: {single}) | |",
+            f"| progressive S+P vs power: 3–5.5× | {name} | "
+            f"{g(gain(scene, 'equal-time', SP, 'progressive'))} | |",
+            f"| U+S gains less than S+P on surfaces not parallel to the light | {name} | "
+            f"U+S {g(gain(scene, 'equal-spp', US, 'optimal'))} vs S+P "
+            f"{g(gain(scene, 'equal-spp', SP, 'optimal'))} (equal spp) | |"]
+    return lines
+
+
+def mitsuba_table(data: dict) -> list[str]:
+    lines = ["| scene | budget s | Mitsuba spp | Mitsuba relMSE | best jaxmis (set, method) | "
+             "its relMSE | Mitsuba / jaxmis |", "|---|---|---|---|---|---|---|"]
+    for name, scene in data.items():
+        rows = scene["full"].get("equal-time", {})
+        mi = rows.get("mitsuba", {}).get("mitsuba")
+        ours = {(t, m): r for t, by in rows.items() if t != "mitsuba" for m, r in by.items()
+                if m.startswith("optimal") or m in ("progressive", "trained")}
+        if not mi or not ours:
+            continue
+        best = min(ours, key=lambda k: ours[k]["relmse"][0])
+        r = ratio(mi["relmse"], ours[best]["relmse"])
+        lines.append(f"| {name} | {scene['study']['time_budget']['seconds']:.2f} | "
+                     f"{mi['spp']:.0f} | {fmt(mi['relmse'])} | {SHORT.get(best[0], best[0])} "
+                     f"{best[1]} | {fmt(ours[best]['relmse'])} | {fmt(r, 2)} |")
+    return lines
+
+
+def alpha_layers(channels: dict) -> dict:
+    """The alpha layers of an EXR (channels `alpha.<technique>.<R|G|B>`), channel-averaged."""
+    names = sorted({k.split(".")[1] for k in channels if k.startswith("alpha.")})
+    return {f"alpha {t}": np.mean([channels[f"alpha.{t}.{c}"] for c in "RGB"], 0)
+            for t in names}
+
+
+def flipbook(results: Path, name: str, scene: dict) -> Path:
+    rows = scene["full"]["equal-time"]
+    views = {}
+    for techniques, method in ((SP, "power"), (SP, "optimal"), (SP, "progressive"),
+                               (SP, "single-spherical"), (SP, "single-parallel"),
+                               (US, "optimal"), (BSP, "optimal"), ("mitsuba", "mitsuba")):
+        r = rows.get(techniques, {}).get(method)
+        if r is None:
+            continue
+        image, channels = image_of(r["first"])
+        views[f"{SHORT.get(techniques, techniques)} {method}"] = {
+            "image": image, "layers": alpha_layers(channels),
+            "caption": f"equal time, relMSE {fmt(r['relmse'])} over {r['seeds']} seeds"}
+    ref = scene["references"]["full"].image
+    h, w = ref.shape[:2]
+    c = max(8, min(h, w) // 4)
+    crops = [(w // 2 - c // 2, h // 2 - c // 2, c, c), (w // 8, h // 8, c, c)]
+    path = results / f"{name}.html"
+    write_flipbook(path, f"{name}: equal time", ref, views, crops=crops,
+                   notes_html=f"<p>{html.escape(name)}: seed-0 images at equal time.</p>")
+    return path
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--results", type=Path,
+                        default=Path(__file__).resolve().parents[1] / "results" / "paper")
+    args = parser.parse_args()
+    data = collect(args.results)
+    lines = ["# The paper's experiment, measured", "",
+             "Errors: see `experiments/paper_report.py`. Ratios > 1: the method beats the "
+             "baseline.", "", "## Claims", ""] + claims(data)
+    lines += ["", "## Mitsuba 3 `direct` at equal time", ""] + mitsuba_table(data)
+    for name, scene in data.items():
+        s = scene["study"]
+        lines += ["", f"## {name}", "",
+                  f"Resolution {s['settings']['resolution']}, {s['settings']['seeds']} seeds; "
+                  f"equal time = {s['time_budget']['seconds']:.2f} s ({s['time_budget']['of']} "
+                  f"at {s['time_budget']['at_spp']} spp).", "", "### Equal samples", ""]
+        lines += budget_table(scene, "equal-spp")
+        lines += ["", "### Equal time", ""] + budget_table(scene, "equal-time")
+        dec = decomposition(scene)
+        if dec:
+            lines += ["", "### Variance decomposition (relMSE at equal samples)", ""]
+            lines += decomposition_table(dec)
+        flipbook(args.results, name, scene)
+        lines += ["", f"Flip-book: [{name}.html]({name}.html)"]
+    text = "\n".join(lines) + "\n"
+    jio.write_text(args.results / "report.md", text)
+    links = "".join(f'<li><a href="{html.escape(n)}.html">{html.escape(n)}</a></li>'
+                    for n in data)
+    jio.write_text(args.results / "index.html",
+                   f"<!doctype html><meta charset=utf-8><title>paper study</title>"
+                   f"<h1>The paper's experiment</h1><ul>{links}</ul>"
+                   f"<pre>{html.escape(text)}</pre>")
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
