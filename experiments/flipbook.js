@@ -23,14 +23,22 @@ function el(tag, properties = {}, ...children) {
   return element;
 }
 
-async function imageData(uri) {
+// Images that start loading before the window's load event delay it, so Chromium's
+// --dump-dom (check_html.py) cannot catch the page before they are decoded.
+function startLoading(uri) {
   const image = new Image();
   image.src = uri;
-  await image.decode();
-  const canvas = el("canvas", {width: image.width, height: image.height});
+  return image;
+}
+const loading = data.entries.map((entry) => ({rgbe: startLoading(entry.rgbe),
+  maps: Object.entries(entry.maps).map(([key, uri]) => [key, startLoading(uri)])}));
+
+function imageData(image) {  // of a loaded image (drawImage decodes it)
+  if (!image.complete || !image.naturalWidth) throw new Error("an embedded image did not load");
+  const canvas = el("canvas", {width: image.naturalWidth, height: image.naturalHeight});
   const context = canvas.getContext("2d", {willReadFrequently: true});
   context.drawImage(image, 0, 0);
-  return context.getImageData(0, 0, image.width, image.height);
+  return context.getImageData(0, 0, canvas.width, canvas.height);
 }
 
 // RGBE (flipbook.encode_rgbe): mantissas in the top half, exponents + 128 below (0: black).
@@ -225,12 +233,9 @@ function listen() {
   });
 }
 
-async function main() {
-  entries = await Promise.all(data.entries.map(async (entry) => {
-    const maps = {};
-    for (const [key, uri] of Object.entries(entry.maps)) maps[key] = await imageData(uri);
-    return {...entry, linear: decodeRgbe(await imageData(entry.rgbe)), maps};
-  }));
+function start() {
+  entries = data.entries.map((entry, i) => ({...entry, linear: decodeRgbe(imageData(loading[i].rgbe)),
+    maps: Object.fromEntries(loading[i].maps.map(([key, image]) => [key, imageData(image)]))}));
   listen();
   render();
   applyView();
@@ -250,6 +255,7 @@ async function selfTest() {
   const near = (a, b) => Math.abs(a - b) < 0.01;
   const nearAll = (a, b) => a.length === b.length && a.every((v, i) => near(v, b[i]));
   const modeKey = () => data.modes[state.mode].key;
+  const summary = (wrong) => wrong.slice(0, 3).join("; ") + (wrong.length > 3 ? `; … ${wrong.length} in all` : "");
   const probeMismatches = (field) => data.probes.flatMap((probe) => {
     select(probe.entry);
     const got = Array.from(read(current.canvas, probe.x, probe.y, 1, 1).slice(0, 3));
@@ -276,17 +282,17 @@ async function selfTest() {
 
   // The linear image, its decoding and the exposure.
   let wrong = probeMismatches("srgb");
-  check("canvas pixels match tonemap_srgb of the image", !wrong.length, wrong.join("; "));
+  check("canvas pixels match tonemap_srgb of the image", !wrong.length, summary(wrong));
   key("+");
   key("+");
   wrong = probeMismatches("srgb_plus1");
   check("+ + raises the exposure by one stop", near(state.exposure, data.exposure + 1)
-    && exposureLabel.textContent.endsWith(" EV") && !wrong.length, wrong.join("; "));
+    && exposureLabel.textContent.endsWith(" EV") && !wrong.length, summary(wrong));
   key("-");
   check("− lowers it by half a stop", near(state.exposure, data.exposure + 0.5));
   key("0");
   wrong = probeMismatches("srgb");
-  check("0 resets the exposure", state.exposure === data.exposure && !wrong.length, wrong.join("; "));
+  check("0 resets the exposure", state.exposure === data.exposure && !wrong.length, summary(wrong));
 
   // Image → error maps → layers → image.
   key("2");
@@ -296,7 +302,7 @@ async function selfTest() {
     && equal(read(current.canvas), entries[1].maps.relse.data) && !equal(read(current.canvas), image)
     && !legend.hidden && legendBar.src.startsWith("data:image/png"));
   wrong = cropMismatches();
-  check("crops show the error map of every image", !wrong.length, wrong.join("; "));
+  check("crops show the error map of every image", !wrong.length, summary(wrong));
   for (let m = 2; m < data.modes.length; m++) {
     key("e");
     const mode = data.modes[m];
@@ -314,7 +320,7 @@ async function selfTest() {
   check("e after the last layer is back at the image", modeKey() === "image" && legend.hidden);
   wrong = cropMismatches();
   check(`${cropCells.length} crops (${data.crops.length} × ${entries.length} images) show the images`,
-    cropCells.length === data.crops.length * entries.length && !wrong.length, wrong.join("; "));
+    cropCells.length === data.crops.length * entries.length && !wrong.length, summary(wrong));
   check("crops are magnified, nearest neighbour", cropCells.every(({canvas}) =>
     canvas.getBoundingClientRect().width > canvas.width
     && getComputedStyle(canvas).imageRendering === "pixelated"));
@@ -350,6 +356,7 @@ async function selfTest() {
   const reset = current.canvas.getBoundingClientRect();
   check("r resets the view", near(reset.left, before.left) && near(reset.width, before.width));
 
+  await new Promise((resolve) => setTimeout(resolve, 100));  // errors raised asynchronously
   const external = performance.getEntriesByType("resource").filter((r) => !r.name.startsWith("data:"));
   check("no resource came from outside the page", !external.length, external.map((r) => r.name).join(" "));
   check("no JavaScript errors", !pageErrors.length, pageErrors.join("; "));
@@ -365,8 +372,13 @@ function writeVerdict(results) {
   document.body.prepend(el("pre", {id: "selftest", textContent: lines.join("\n")}));
 }
 
-const selfTesting = location.hash === "#selftest";
-main().then(async () => { if (selfTesting) writeVerdict(await selfTest()); }).catch((error) => {
-  if (!selfTesting) throw error;
-  writeVerdict([{name: "the page starts and the self-test runs", ok: false, detail: String(error.stack ?? error)}]);
+window.addEventListener("load", async () => {
+  if (location.hash !== "#selftest") return start();
+  try {
+    start();
+    writeVerdict(await selfTest());
+  } catch (error) {
+    writeVerdict([{name: "the page starts and the self-test runs", ok: false,
+      detail: String(error.stack ?? error)}]);
+  }
 });

@@ -20,18 +20,21 @@ import base64
 import dataclasses
 import html
 import json
+from io import BytesIO
 from pathlib import Path
 
 import imageio.v3 as iio
 import matplotlib
 import numpy as np
+import PIL.Image
 
 from jaxmis import io
 from jaxmis.render.output import tonemap_srgb
 
 RELMSE_EPS = 1e-2  # as render_report.py: relMSE = mean((x - ref)^2 / (ref^2 + eps))
 SCALE_PERCENTILE = 99.0  # colour scales end here over all methods' pixels; beyond: clipped
-BAD_COLOR = (1.0, 0.0, 1.0)  # non-finite values in error maps and layers
+COLOR_LEVELS = 255  # colours of a map, below index 255: BAD_COLOR
+BAD_COLOR = (255, 0, 255)  # non-finite values in error maps and layers
 DIVERGING = "RdBu_r"  # for signed maps, centred on 0
 SCRIPT = Path(__file__).with_name("flipbook.js")
 STYLE = """
@@ -105,21 +108,31 @@ def decode_rgbe(rgbe: np.ndarray) -> np.ndarray:
     return np.where(stored > 0, (mantissa + 0.5) * 2.0 ** (stored - 136), 0.0)
 
 
-def _png_uri(pixels: np.ndarray) -> str:
-    png = iio.imwrite("<bytes>", pixels, extension=".png")
+def _data_uri(png: bytes) -> str:
     return "data:image/png;base64," + base64.b64encode(png).decode("ascii")
 
 
+def _png_uri(pixels: np.ndarray) -> str:
+    return _data_uri(iio.imwrite("<bytes>", pixels, extension=".png"))
+
+
+def palette(cmap: str) -> np.ndarray:
+    """`[COLOR_LEVELS, 3]` 8-bit colours of a matplotlib colormap, low to high."""
+    colors = matplotlib.colormaps[cmap].resampled(COLOR_LEVELS)(np.arange(COLOR_LEVELS))
+    return np.round(colors[:, :3] * 255).astype(np.uint8)
+
+
 def _colormapped_uri(values: np.ndarray, cmap: str, lo: float, hi: float) -> str:
-    colormap = matplotlib.colormaps[cmap].with_extremes(bad=BAD_COLOR)
-    t = np.where(np.isfinite(values), (values - lo) / (hi - lo), np.nan)
-    return _png_uri(np.round(colormap(t)[..., :3] * 255).astype(np.uint8))
-
-
-def _legend_uri(cmap: str) -> str:
-    colormap = matplotlib.colormaps[cmap]
-    return _png_uri(np.round(colormap(np.linspace(0, 1, 256))[None, :, :3] * 255)
-                    .astype(np.uint8))
+    """A palette PNG (one byte a pixel): `COLOR_LEVELS` colours from lo to hi (clipped), then
+    `BAD_COLOR` for non-finite values."""
+    t = (values - lo) / (hi - lo)
+    index = np.where(np.isfinite(t), np.clip(np.floor(t * COLOR_LEVELS), 0, COLOR_LEVELS - 1),
+                     COLOR_LEVELS)
+    image = PIL.Image.fromarray(index.astype(np.uint8))
+    image.putpalette(np.concatenate([palette(cmap), [BAD_COLOR]]).astype(np.uint8).tobytes())
+    buffer = BytesIO()
+    image.save(buffer, format="png")
+    return _data_uri(buffer.getvalue())
 
 
 def _scale(maps: list[np.ndarray], diverging: bool) -> tuple[float, float]:
@@ -208,7 +221,7 @@ def write_flipbook(
         pooled = [v for name, v in maps[key].items() if name != "reference"]
         scales[key] = _scale(pooled, diverging=cmaps[key] == DIVERGING)
         mode["lo"], mode["hi"] = scales[key]
-        mode["legend"] = _legend_uri(cmaps[key])
+        mode["legend"] = _png_uri(palette(cmaps[key])[None])
         mode["description"] += f"; scale ends: {SCALE_PERCENTILE:g}th percentile over the methods"
 
     entries, probes = [], []
