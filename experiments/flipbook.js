@@ -23,8 +23,8 @@ function el(tag, properties = {}, ...children) {
   return element;
 }
 
-// Images that start loading before the window's load event delay it, so Chromium's
-// --dump-dom (check_html.py) cannot catch the page before they are decoded.
+// Images that start loading before the window's load event delay it: at load all are ready
+// (drawImage decodes them), and Chromium's --dump-dom (check_html.py) cannot come earlier.
 function startLoading(uri) {
   const image = new Image();
   image.src = uri;
@@ -83,10 +83,12 @@ function show(canvas, image, [x, y] = [0, 0]) {  // the canvas-sized part of ima
 // ----------------------------------------------------------------------------- the page
 
 const root = document.getElementById("flipbook");
-const tabs = data.entries.map((entry, i) => el("button", {className: "tab", onclick: () => select(i)},
-  el("b", {textContent: i < 9 ? `${i + 1} ` : ""}), entry.name,
-  el("small", {textContent: [entry.caption, i ? `relMSE ${entry.relmse.toPrecision(3)}` : ""]
-    .filter(Boolean).join(" · ") || "\u00a0"})));
+const tabs = data.entries.map((entry, i) => {
+  const caption = [entry.caption, i ? `relMSE ${entry.relmse.toPrecision(3)}` : ""];
+  return el("button", {className: "tab", onclick: () => select(i)},
+    el("b", {textContent: i < 9 ? `${i + 1} ` : ""}), entry.name,
+    el("small", {textContent: caption.filter(Boolean).join(" · ") || "\u00a0"}));
+});
 const modeButtons = data.modes.map((mode, i) =>
   el("button", {className: "mode", textContent: mode.label, onclick: () => setMode(i)}));
 const exposureLabel = el("span");
@@ -105,7 +107,8 @@ function makeView() {
   const viewport = el("div", {className: "viewport"}, stage, ...outlines, missing);
   Object.assign(viewport.style, {width: canvas.style.width, height: canvas.style.height});
   const caption = el("figcaption");
-  return {canvas, stage, outlines, missing, viewport, caption, figure: el("figure", {}, viewport, caption)};
+  const figure = el("figure", {}, viewport, caption);
+  return {canvas, stage, outlines, missing, viewport, caption, figure};
 }
 const current = makeView(), reference = makeView();
 reference.caption.textContent = `${data.entries[0].name} — image`;
@@ -131,7 +134,8 @@ const cropTable = el("table", {className: "crops"},
     }));
   }));
 
-root.append(el("div", {}, ...tabs), el("div", {}, ...modeButtons, " exposure ", exposureLabel, readout),
+root.append(el("div", {}, ...tabs),
+  el("div", {}, ...modeButtons, " exposure ", exposureLabel, readout),
   el("div", {id: "views"}, current.figure, reference.figure), legend, cropTable,
   el("p", {className: "help", textContent: "1–9, ← →: flip · e / E: image, error maps, layers · "
     + "+ − 0: exposure (0 resets) · wheel: zoom · drag: pan · r or double-click: reset view"}));
@@ -140,7 +144,8 @@ function render() {
   const mode = data.modes[state.mode], name = entries[state.entry].name;
   tabs.forEach((tab, i) => tab.classList.toggle("active", i === state.entry));
   modeButtons.forEach((button, i) => button.classList.toggle("active", i === state.mode));
-  exposureLabel.textContent = `${state.exposure >= 0 ? "+" : "−"}${Math.abs(state.exposure).toFixed(1)} EV`;
+  const sign = state.exposure >= 0 ? "+" : "−";
+  exposureLabel.textContent = `${sign}${Math.abs(state.exposure).toFixed(1)} EV`;
   const image = pixels(state.entry, mode);
   show(current.canvas, image);
   current.missing.hidden = image !== null;
@@ -189,11 +194,11 @@ function showReadout(viewport, clientX, clientY) {
   const box = viewport.getBoundingClientRect(), scale = state.zoom * CSS_SCALE;
   const x = Math.floor((clientX - box.left - state.panX) / scale);
   const y = Math.floor((clientY - box.top - state.panY) / scale);
-  const rgb = (entry) => Array.from(entries[entry].linear.subarray(3 * (y * W + x), 3 * (y * W + x) + 3),
-    (v) => v.toPrecision(4)).join(" ");
+  const p = 3 * (y * W + x);
+  const rgb = (entry) => `${entries[entry].name}: `
+    + Array.from(entries[entry].linear.subarray(p, p + 3), (v) => v.toPrecision(4)).join(" ");
   readout.textContent = x >= 0 && y >= 0 && x < W && y < H
-    ? `(${x}, ${y}) ${entries[state.entry].name}: ${rgb(state.entry)} · ${entries[0].name}: ${rgb(0)}`
-    : "";
+    ? `(${x}, ${y}) ${rgb(state.entry)} · ${rgb(0)}` : "";
 }
 
 function listen() {
@@ -207,7 +212,8 @@ function listen() {
       event.preventDefault();
       drag = {x: event.clientX - state.panX, y: event.clientY - state.panY};
     });
-    viewport.addEventListener("mousemove", (event) => showReadout(viewport, event.clientX, event.clientY));
+    viewport.addEventListener("mousemove",
+      (event) => showReadout(viewport, event.clientX, event.clientY));
     viewport.addEventListener("dblclick", resetView);
   }
   window.addEventListener("mousemove", (event) => {
@@ -234,7 +240,8 @@ function listen() {
 }
 
 function start() {
-  entries = data.entries.map((entry, i) => ({...entry, linear: decodeRgbe(imageData(loading[i].rgbe)),
+  entries = data.entries.map((entry, i) => ({...entry,
+    linear: decodeRgbe(imageData(loading[i].rgbe)),
     maps: Object.fromEntries(loading[i].maps.map(([key, image]) => [key, imageData(image)]))}));
   listen();
   render();
@@ -255,12 +262,13 @@ async function selfTest() {
   const near = (a, b) => Math.abs(a - b) < 0.01;
   const nearAll = (a, b) => a.length === b.length && a.every((v, i) => near(v, b[i]));
   const modeKey = () => data.modes[state.mode].key;
-  const summary = (wrong) => wrong.slice(0, 3).join("; ") + (wrong.length > 3 ? `; … ${wrong.length} in all` : "");
+  const summary = (wrong) =>
+    wrong.slice(0, 3).join("; ") + (wrong.length > 3 ? `; … ${wrong.length} in all` : "");
   const probeMismatches = (field) => data.probes.flatMap((probe) => {
     select(probe.entry);
     const got = Array.from(read(current.canvas, probe.x, probe.y, 1, 1).slice(0, 3));
     return probe[field].every((v, c) => Math.abs(got[c] - v) <= 1) ? []
-      : [`${entries[probe.entry].name} (${probe.x}, ${probe.y}): ${got} instead of ${probe[field]}`];
+      : [`${entries[probe.entry].name} (${probe.x}, ${probe.y}): ${got}, not ${probe[field]}`];
   });
   const cropMismatches = () => cropCells.filter(({canvas, entry, crop}) => {
     select(entry);
@@ -271,7 +279,8 @@ async function selfTest() {
   key("2");
   check("key 2 shows the first method", state.entry === 1 && tabs[1].classList.contains("active")
     && current.caption.textContent.startsWith(entries[1].name), current.caption.textContent);
-  check("its image differs from the reference", !equal(read(current.canvas), read(reference.canvas)));
+  check("its image differs from the reference",
+    !equal(read(current.canvas), read(reference.canvas)));
   key("ArrowRight");
   check("→ flips to the next image", state.entry === 2 % entries.length);
   key("ArrowLeft");
@@ -299,7 +308,8 @@ async function selfTest() {
   const image = read(current.canvas);
   key("e");
   check("e shows the relative squared error map", modeKey() === "relse"
-    && equal(read(current.canvas), entries[1].maps.relse.data) && !equal(read(current.canvas), image)
+    && equal(read(current.canvas), entries[1].maps.relse.data)
+    && !equal(read(current.canvas), image)
     && !legend.hidden && legendBar.src.startsWith("data:image/png"));
   wrong = cropMismatches();
   check("crops show the error map of every image", !wrong.length, summary(wrong));
@@ -319,7 +329,7 @@ async function selfTest() {
   key("e");
   check("e after the last layer is back at the image", modeKey() === "image" && legend.hidden);
   wrong = cropMismatches();
-  check(`${cropCells.length} crops (${data.crops.length} × ${entries.length} images) show the images`,
+  check(`${cropCells.length} crops (${data.crops.length} × ${entries.length}) show the images`,
     cropCells.length === data.crops.length * entries.length && !wrong.length, summary(wrong));
   check("crops are magnified, nearest neighbour", cropCells.every(({canvas}) =>
     canvas.getBoundingClientRect().width > canvas.width
@@ -336,11 +346,13 @@ async function selfTest() {
     && near(zoomed.width, before.width * ZOOM_STEP)
     && near((x - zoomed.left) / zoomed.width, (x - before.left) / before.width));
   const offset = (view) => {
-    const canvas = view.canvas.getBoundingClientRect(), port = view.viewport.getBoundingClientRect();
+    const canvas = view.canvas.getBoundingClientRect();
+    const port = view.viewport.getBoundingClientRect();
     return [canvas.left - port.left, canvas.top - port.top, canvas.width];
   };
   check("zoom is synchronized", nearAll(offset(current), offset(reference)));
-  current.viewport.dispatchEvent(new MouseEvent("mousedown", {clientX: x, clientY: y, bubbles: true}));
+  current.viewport.dispatchEvent(new MouseEvent("mousedown",
+    {clientX: x, clientY: y, bubbles: true}));
   window.dispatchEvent(new MouseEvent("mousemove", {clientX: x + 30, clientY: y + 20}));
   window.dispatchEvent(new MouseEvent("mouseup", {clientX: x + 30, clientY: y + 20}));
   const panned = current.canvas.getBoundingClientRect();
@@ -349,7 +361,8 @@ async function selfTest() {
   if (data.crops.length) {
     const outline = current.outlines[0].getBoundingClientRect(), [cx, cy] = data.crops[0];
     const scale = state.zoom * CSS_SCALE;
-    check("crop outlines follow zoom and pan", Math.abs(outline.left + 1 - (panned.left + cx * scale)) < 1
+    check("crop outlines follow zoom and pan",
+      Math.abs(outline.left + 1 - (panned.left + cx * scale)) < 1
       && Math.abs(outline.top + 1 - (panned.top + cy * scale)) < 1);
   }
   key("r");
@@ -357,8 +370,9 @@ async function selfTest() {
   check("r resets the view", near(reset.left, before.left) && near(reset.width, before.width));
 
   await new Promise((resolve) => setTimeout(resolve, 100));  // errors raised asynchronously
-  const external = performance.getEntriesByType("resource").filter((r) => !r.name.startsWith("data:"));
-  check("no resource came from outside the page", !external.length, external.map((r) => r.name).join(" "));
+  const external = performance.getEntriesByType("resource").map((r) => r.name)
+    .filter((name) => !name.startsWith("data:"));
+  check("no resource came from outside the page", !external.length, external.join(" "));
   check("no JavaScript errors", !pageErrors.length, pageErrors.join("; "));
   tabs[0].click();
   return results;
@@ -368,7 +382,9 @@ function writeVerdict(results) {
   const failed = results.filter((r) => !r.ok);
   const lines = [failed.length ? `FAIL ${failed.length} of ${results.length} checks`
     : `ok ${results.length} checks`];
-  for (const r of results) lines.push(`${r.ok ? "pass" : "FAIL"} ${r.name}${r.ok || !r.detail ? "" : `: ${r.detail}`}`);
+  for (const r of results) {
+    lines.push(`${r.ok ? "pass" : "FAIL"} ${r.name}${r.ok || !r.detail ? "" : `: ${r.detail}`}`);
+  }
   document.body.prepend(el("pre", {id: "selftest", textContent: lines.join("\n")}));
 }
 

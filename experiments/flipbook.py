@@ -9,8 +9,9 @@ and pans (drag) the current view and the reference together, and shows predefine
 every method magnified. With `#selftest` in the URL it tests itself (`check_html.py`).
 
 Images travel as RGBE PNGs (8-bit mantissas and a shared exponent, about 0.4% of the brightest
-channel), so the exposure applies to linear values. Error maps and layers are PNGs through a
-matplotlib colormap, each on one colour scale shared by all methods.
+channel), so the exposure applies to linear values. Error maps and layers are palette PNGs of a
+matplotlib colormap, each mode on one colour scale shared by all methods, with a legend: the
+relative squared error on a log scale, signed maps diverging about 0.
 
 Usage: python experiments/flipbook.py --demo out.html
 """
@@ -32,10 +33,11 @@ from jaxmis import io
 from jaxmis.render.output import tonemap_srgb
 
 RELMSE_EPS = 1e-2  # as render_report.py: relMSE = mean((x - ref)^2 / (ref^2 + eps))
-SCALE_PERCENTILE = 99.0  # colour scales end here over all methods' pixels; beyond: clipped
+SCALE_PERCENTILES = (1.0, 99.0)  # of all methods' values: the ends of a log scale, the upper
+# one of a linear scale (of |values| for a diverging one); beyond: clipped
+COLORMAPS = {"log": "inferno", "linear": "viridis", "diverging": "RdBu_r"}  # by kind of scale
 COLOR_LEVELS = 255  # colours of a map, below index 255: BAD_COLOR
 BAD_COLOR = (255, 0, 255)  # non-finite values in error maps and layers
-DIVERGING = "RdBu_r"  # for signed maps, centred on 0
 SCRIPT = Path(__file__).with_name("flipbook.js")
 STYLE = """
 body{font:14px system-ui,sans-serif;margin:16px;background:#222;color:#ddd}
@@ -69,13 +71,13 @@ class FlipbookMaps:
 
     `maps[mode][entry]` is the `[H, W]` map of an entry ("reference", then the methods) in a
     mode: `"relse"`, `"signed"` or `"layer:<name>"` (entries without that layer are absent);
-    `scales[mode]` is `(lo, hi)`, the ends of the mode's colour scale, and `colormaps[mode]`
-    the name of its matplotlib colormap.
+    `scales[mode]` is `(lo, hi)`, the ends of the mode's colour scale, and `kinds[mode]` its
+    kind: `"log"`, `"linear"` or `"diverging"` (linear, centred on 0), a key of `COLORMAPS`.
     """
 
     maps: dict[str, dict[str, np.ndarray]]
     scales: dict[str, tuple[float, float]]
-    colormaps: dict[str, str]
+    kinds: dict[str, str]
 
 
 def relative_squared_error(image: np.ndarray, reference: np.ndarray) -> np.ndarray:
@@ -122,26 +124,39 @@ def palette(cmap: str) -> np.ndarray:
     return np.round(colors[:, :3] * 255).astype(np.uint8)
 
 
-def _colormapped_uri(values: np.ndarray, cmap: str, lo: float, hi: float) -> str:
+def scale_position(values: np.ndarray, kind: str, lo: float, hi: float) -> np.ndarray:
+    """Where `values` lie on a colour scale from `lo` (0) to `hi` (1), not clipped."""
+    if kind == "log":
+        return np.log10(np.maximum(values, lo) / lo) / np.log10(hi / lo)
+    return (values - lo) / (hi - lo)
+
+
+def _colormapped_uri(values: np.ndarray, kind: str, lo: float, hi: float) -> str:
     """A palette PNG (one byte a pixel): `COLOR_LEVELS` colours from lo to hi (clipped), then
     `BAD_COLOR` for non-finite values."""
-    t = (values - lo) / (hi - lo)
+    t = scale_position(values, kind, lo, hi)
     index = np.where(np.isfinite(t), np.clip(np.floor(t * COLOR_LEVELS), 0, COLOR_LEVELS - 1),
                      COLOR_LEVELS)
     image = PIL.Image.fromarray(index.astype(np.uint8))
-    image.putpalette(np.concatenate([palette(cmap), [BAD_COLOR]]).astype(np.uint8).tobytes())
+    colors = np.concatenate([palette(COLORMAPS[kind]), [BAD_COLOR]]).astype(np.uint8)
+    image.putpalette(colors.tobytes())
     buffer = BytesIO()
     image.save(buffer, format="png")
     return _data_uri(buffer.getvalue())
 
 
-def _scale(maps: list[np.ndarray], diverging: bool) -> tuple[float, float]:
-    """`(0, hi)` or `(-hi, hi)`, hi the `SCALE_PERCENTILE` of the (absolute) finite values."""
+def _scale(maps: list[np.ndarray], kind: str) -> tuple[float, float]:
+    """The ends of a colour scale from the finite values of `maps` (`SCALE_PERCENTILES`)."""
     values = np.concatenate([m[np.isfinite(m)].ravel() for m in maps] + [np.zeros(0)])
-    values = np.abs(values) if diverging else values
-    hi = float(np.percentile(values, SCALE_PERCENTILE)) if values.size else 0.0
-    hi = hi if hi > 0 else 1.0
-    return (-hi, hi) if diverging else (0.0, hi)
+    if kind == "log":
+        positive = values[values > 0]
+        if not positive.size:
+            return 0.1, 1.0
+        lo, hi = map(float, np.percentile(positive, SCALE_PERCENTILES))
+        return (lo, hi) if lo < hi else (hi / 10, hi)
+    top = float(np.percentile(np.abs(values), SCALE_PERCENTILES[1])) if values.size else 0.0
+    top = top if top > 0 else 1.0
+    return (-top, top) if kind == "diverging" else (0.0, top)
 
 
 def _check_inputs(reference, methods, crops) -> None:
@@ -197,7 +212,7 @@ def write_flipbook(
         name: np.asarray(method["image"], np.float64) for name, method in methods.items()}
     maps = {"relse": {n: relative_squared_error(x, reference) for n, x in images.items()},
             "signed": {n: signed_relative_error(x, reference) for n, x in images.items()}}
-    cmaps = {"relse": "inferno", "signed": DIVERGING}
+    kinds = {"relse": "log", "signed": "diverging"}
     modes = [{"key": "image", "label": "image"},
              {"key": "relse", "label": "rel. squared error",
               "description": f"relative squared error (x − ref)² / (ref² + {RELMSE_EPS}), mean "
@@ -211,7 +226,7 @@ def write_flipbook(
                   methods.items() if layer in m.get("layers", {})}
         maps[key] = {name: v.mean(-1) if v.ndim == 3 else v for name, v in values.items()}
         signed = any(np.nanmin(v, initial=0.0) < 0 for v in maps[key].values())
-        cmaps[key] = DIVERGING if signed else "viridis"
+        kinds[key] = "diverging" if signed else "linear"
         rgb = any(v.ndim == 3 for v in values.values())
         modes.append({"key": key, "label": layer,
                       "description": f"layer {layer}" + (", mean over RGB" if rgb else "")})
@@ -219,10 +234,13 @@ def write_flipbook(
     for mode in modes[1:]:
         key = mode["key"]
         pooled = [v for name, v in maps[key].items() if name != "reference"]
-        scales[key] = _scale(pooled, diverging=cmaps[key] == DIVERGING)
+        scales[key] = _scale(pooled, kinds[key])
         mode["lo"], mode["hi"] = scales[key]
-        mode["legend"] = _png_uri(palette(cmaps[key])[None])
-        mode["description"] += f"; scale ends: {SCALE_PERCENTILE:g}th percentile over the methods"
+        mode["legend"] = _png_uri(palette(COLORMAPS[kinds[key]])[None])
+        low, high = SCALE_PERCENTILES
+        mode["description"] += (f"; log scale from percentile {low:g} to {high:g} of the methods"
+                                if kinds[key] == "log" else
+                                f"; ends at percentile {high:g} of the methods")
 
     entries, probes = [], []
     height, width = reference.shape[:2]
@@ -239,7 +257,7 @@ def write_flipbook(
         entries.append({
             "name": name, "caption": methods.get(name, {}).get("caption", ""),
             "relmse": float(maps["relse"][name].mean()), "rgbe": _png_uri(rgbe),
-            "maps": {key: _colormapped_uri(by_entry[name], cmaps[key], *scales[key])
+            "maps": {key: _colormapped_uri(by_entry[name], kinds[key], *scales[key])
                      for key, by_entry in maps.items() if name in by_entry}})
     data = {"width": width, "height": height, "exposure": exposure, "entries": entries,
             "modes": modes, "crops": [list(map(int, c)) for c in crops], "probes": probes}
@@ -253,7 +271,7 @@ def write_flipbook(
         + json.dumps(data).replace("</", "<\\/") + "</script>",
         f"<script>\n{SCRIPT.read_text()}</script>", ""])
     io.write_text(path, page)
-    return FlipbookMaps(maps, scales, cmaps)
+    return FlipbookMaps(maps, scales, kinds)
 
 
 def demo_images(size: int = 256, seed: int = 0) -> tuple[np.ndarray, dict]:

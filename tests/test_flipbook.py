@@ -5,10 +5,10 @@ import base64
 import importlib.util
 import json
 import os
-from io import BytesIO
 import re
 import subprocess
 import sys
+from io import BytesIO
 from pathlib import Path
 
 import imageio.v3 as iio
@@ -90,18 +90,19 @@ def test_error_maps_match_numpy(tmp_path):
             signed = sum((v[c] - r[c]) / (r[c] ** 2 + 0.01) ** 0.5 for c in range(3)) / 3
             assert shown.maps["relse"][entry["name"]][y, x] == pytest.approx(relse, rel=1e-12)
             assert shown.maps["signed"][entry["name"]][y, x] == pytest.approx(signed, rel=1e-12)
-            lo, hi = shown.scales["relse"]
-            expected = min(int(np.clip((relse - lo) / (hi - lo), 0, 1) * levels), levels - 1)
+            lo, hi = shown.scales["relse"]  # a log scale
+            position = np.clip(np.log10(relse / lo) / np.log10(hi / lo), 0, 1)
+            expected = min(int(position * levels), levels - 1)
             assert abs(int(indices[y, x]) - expected) <= 1, (entry["name"], x, y)
         assert entry["relmse"] == pytest.approx(
             np.mean((image - reference) ** 2 / (reference**2 + 0.01)), rel=1e-12)
     pooled = np.concatenate([np.mean((m["image"] - reference) ** 2 / (reference**2 + 0.01), -1)
                              .ravel() for m in methods.values()])
-    assert shown.scales["relse"] == pytest.approx((0.0, np.percentile(pooled, 99)))
+    assert shown.scales["relse"] == pytest.approx(tuple(np.percentile(pooled[pooled > 0], [1, 99])))
     layer = methods["16 spp"]["layers"]["alpha bsdf"]
     assert shown.scales["layer:alpha bsdf"] == pytest.approx(
         (-np.percentile(np.abs(layer), 99), np.percentile(np.abs(layer), 99)))
-    assert shown.colormaps["layer:alpha bsdf"] == flipbook.DIVERGING
+    assert shown.kinds == {"relse": "log", "signed": "diverging", "layer:alpha bsdf": "diverging"}
 
 
 def test_rgbe_images_black_bright_and_nan(tmp_path):
@@ -145,7 +146,8 @@ def test_rejects_crops_outside_the_image(tmp_path):
 
 def _check_command(*arguments):
     return subprocess.run([sys.executable, str(EXPERIMENTS / "check_html.py"), *arguments],
-                          capture_output=True, text=True, env=os.environ | {"PYTHONPATH": str(ROOT)})
+                          capture_output=True, text=True,
+                          env=os.environ | {"PYTHONPATH": str(ROOT)})
 
 
 def test_check_html_needs_chromium(tmp_path):
