@@ -55,7 +55,10 @@ def _chromium(chromium: str, *arguments: str) -> subprocess.CompletedProcess:
 
 def self_test(page: Path, chromium: str) -> tuple[bool, str]:
     """Run the page's self-test; returns (passed, the verdict or why there is none)."""
-    run = _chromium(chromium, "--dump-dom", page.resolve().as_uri() + "#selftest")
+    try:
+        run = _chromium(chromium, "--dump-dom", page.resolve().as_uri() + "#selftest")
+    except subprocess.TimeoutExpired:
+        return False, f"chromium did not finish within {TIMEOUT_S} s"
     verdict = VERDICT.search(run.stdout)
     if verdict is None:
         return False, (f"no <pre id=\"selftest\"> in the DOM (chromium exit {run.returncode}); "

@@ -84,7 +84,8 @@ function show(canvas, image, [x, y] = [0, 0]) {  // the canvas-sized part of ima
 
 const root = document.getElementById("flipbook");
 const tabs = data.entries.map((entry, i) => {
-  const caption = [entry.caption, i ? `relMSE ${entry.relmse.toPrecision(3)}` : ""];
+  const relmse = entry.relmse === null ? "not finite" : entry.relmse.toPrecision(3);
+  const caption = [entry.caption, i ? `relMSE ${relmse}` : ""];
   return el("button", {className: "tab", onclick: () => select(i)},
     el("b", {textContent: i < 9 ? `${i + 1} ` : ""}), entry.name,
     el("small", {textContent: caption.filter(Boolean).join(" · ") || "\u00a0"}));

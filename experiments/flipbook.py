@@ -118,13 +118,13 @@ def _png_uri(pixels: np.ndarray) -> str:
     return _data_uri(iio.imwrite("<bytes>", pixels, extension=".png"))
 
 
-def palette(cmap: str) -> np.ndarray:
+def _palette(cmap: str) -> np.ndarray:
     """`[COLOR_LEVELS, 3]` 8-bit colours of a matplotlib colormap, low to high."""
     colors = matplotlib.colormaps[cmap].resampled(COLOR_LEVELS)(np.arange(COLOR_LEVELS))
     return np.round(colors[:, :3] * 255).astype(np.uint8)
 
 
-def scale_position(values: np.ndarray, kind: str, lo: float, hi: float) -> np.ndarray:
+def _scale_position(values: np.ndarray, kind: str, lo: float, hi: float) -> np.ndarray:
     """Where `values` lie on a colour scale from `lo` (0) to `hi` (1), not clipped."""
     if kind == "log":
         return np.log10(np.maximum(values, lo) / lo) / np.log10(hi / lo)
@@ -134,11 +134,11 @@ def scale_position(values: np.ndarray, kind: str, lo: float, hi: float) -> np.nd
 def _colormapped_uri(values: np.ndarray, kind: str, lo: float, hi: float) -> str:
     """A palette PNG (one byte a pixel): `COLOR_LEVELS` colours from lo to hi (clipped), then
     `BAD_COLOR` for non-finite values."""
-    t = scale_position(values, kind, lo, hi)
+    t = _scale_position(values, kind, lo, hi)
     index = np.where(np.isfinite(t), np.clip(np.floor(t * COLOR_LEVELS), 0, COLOR_LEVELS - 1),
                      COLOR_LEVELS)
     image = PIL.Image.fromarray(index.astype(np.uint8))
-    colors = np.concatenate([palette(COLORMAPS[kind]), [BAD_COLOR]]).astype(np.uint8)
+    colors = np.concatenate([_palette(COLORMAPS[kind]), [BAD_COLOR]]).astype(np.uint8)
     image.putpalette(colors.tobytes())
     buffer = BytesIO()
     image.save(buffer, format="png")
@@ -210,6 +210,40 @@ def write_flipbook(
     _check_inputs(reference, methods, crops)
     images = {"reference": reference} | {
         name: np.asarray(method["image"], np.float64) for name, method in methods.items()}
+    shown, modes = _maps_and_modes(reference, images, methods)
+    height, width = reference.shape[:2]
+    probe_pixels = [(width // 4, height // 4), (width // 2, height // 2),
+                    (3 * width // 4, 3 * height // 4), (width - 1, 0)]
+    entries, probes = [], []
+    for index, (name, image) in enumerate(images.items()):
+        rgbe = encode_rgbe(image)
+        decoded = decode_rgbe(rgbe)
+        for x, y in probe_pixels:  # the self-test compares the canvas with these
+            probes.append({"entry": index, "x": x, "y": y, **{
+                field: tonemap_srgb(decoded[y, x] * 2.0 ** (exposure + stops)).tolist()
+                for field, stops in (("srgb", 0), ("srgb_plus1", 1))}})
+        relmse = float(shown.maps["relse"][name].mean())
+        entries.append({
+            "name": name, "caption": methods.get(name, {}).get("caption", ""),
+            "relmse": relmse if np.isfinite(relmse) else None, "rgbe": _png_uri(rgbe),
+            "maps": {key: _colormapped_uri(by_entry[name], shown.kinds[key], *shown.scales[key])
+                     for key, by_entry in shown.maps.items() if name in by_entry}})
+    data = {"width": width, "height": height, "exposure": exposure, "entries": entries,
+            "modes": modes, "crops": [list(map(int, c)) for c in crops], "probes": probes}
+    io.write_text(path, "\n".join([
+        "<!doctype html>", "<html lang=en><meta charset=utf-8>",
+        f'<meta http-equiv="Content-Security-Policy" content="{CSP}">',
+        f"<title>{html.escape(title)}</title>", f"<style>{STYLE}</style>",
+        f"<h1>{html.escape(title)}</h1>", notes_html, "<div id=flipbook></div>",
+        # "</" would end the script element early; "<\/" is the same JSON string
+        "<script type=application/json id=flipbook-data>"
+        + json.dumps(data, allow_nan=False).replace("</", "<\\/") + "</script>",
+        f"<script>\n{SCRIPT.read_text()}</script>", ""]))
+    return shown
+
+
+def _maps_and_modes(reference, images, methods) -> tuple[FlipbookMaps, list[dict]]:
+    """The maps of every entry and the page's modes (label, legend, scale), image first."""
     maps = {"relse": {n: relative_squared_error(x, reference) for n, x in images.items()},
             "signed": {n: signed_relative_error(x, reference) for n, x in images.items()}}
     kinds = {"relse": "log", "signed": "diverging"}
@@ -231,47 +265,17 @@ def write_flipbook(
         modes.append({"key": key, "label": layer,
                       "description": f"layer {layer}" + (", mean over RGB" if rgb else "")})
     scales = {}
+    low, high = SCALE_PERCENTILES
     for mode in modes[1:]:
         key = mode["key"]
-        pooled = [v for name, v in maps[key].items() if name != "reference"]
-        scales[key] = _scale(pooled, kinds[key])
+        scales[key] = _scale([v for name, v in maps[key].items() if name != "reference"],
+                             kinds[key])
         mode["lo"], mode["hi"] = scales[key]
-        mode["legend"] = _png_uri(palette(COLORMAPS[kinds[key]])[None])
-        low, high = SCALE_PERCENTILES
+        mode["legend"] = _png_uri(_palette(COLORMAPS[kinds[key]])[None])
         mode["description"] += (f"; log scale from percentile {low:g} to {high:g} of the methods"
                                 if kinds[key] == "log" else
                                 f"; ends at percentile {high:g} of the methods")
-
-    entries, probes = [], []
-    height, width = reference.shape[:2]
-    probe_pixels = [(width // 4, height // 4), (width // 2, height // 2),
-                    (3 * width // 4, 3 * height // 4), (width - 1, 0)]
-    for index, (name, image) in enumerate(images.items()):
-        rgbe = encode_rgbe(image)
-        shown = decode_rgbe(rgbe)
-        for x, y in probe_pixels:  # the self-test compares the canvas with these
-            probes.append({"entry": index, "x": x, "y": y,
-                           "srgb": tonemap_srgb(shown[y, x] * 2.0**exposure).tolist(),
-                           "srgb_plus1": tonemap_srgb(shown[y, x] * 2.0 ** (exposure + 1))
-                           .tolist()})
-        entries.append({
-            "name": name, "caption": methods.get(name, {}).get("caption", ""),
-            "relmse": float(maps["relse"][name].mean()), "rgbe": _png_uri(rgbe),
-            "maps": {key: _colormapped_uri(by_entry[name], kinds[key], *scales[key])
-                     for key, by_entry in maps.items() if name in by_entry}})
-    data = {"width": width, "height": height, "exposure": exposure, "entries": entries,
-            "modes": modes, "crops": [list(map(int, c)) for c in crops], "probes": probes}
-    page = "\n".join([
-        "<!doctype html>", "<html lang=en><meta charset=utf-8>",
-        f'<meta http-equiv="Content-Security-Policy" content="{CSP}">',
-        f"<title>{html.escape(title)}</title>", f"<style>{STYLE}</style>",
-        f"<h1>{html.escape(title)}</h1>", notes_html, "<div id=flipbook></div>",
-        # "</" would end the script element early; "<\/" is the same JSON string
-        "<script type=application/json id=flipbook-data>"
-        + json.dumps(data).replace("</", "<\\/") + "</script>",
-        f"<script>\n{SCRIPT.read_text()}</script>", ""])
-    io.write_text(path, page)
-    return FlipbookMaps(maps, scales, kinds)
+    return FlipbookMaps(maps, scales, kinds), modes
 
 
 def demo_images(size: int = 256, seed: int = 0) -> tuple[np.ndarray, dict]:

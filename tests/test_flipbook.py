@@ -105,14 +105,21 @@ def test_error_maps_match_numpy(tmp_path):
     assert shown.kinds == {"relse": "log", "signed": "diverging", "layer:alpha bsdf": "diverging"}
 
 
-def test_rgbe_images_black_bright_and_nan(tmp_path):
+def edge_case_page(folder: Path) -> tuple[Path, np.ndarray, np.ndarray]:
+    """An 8×8 page with a black and a very bright pixel, and a NaN in the method."""
     reference = np.full((8, 8, 3), 0.25)
     reference[0, 0] = 0.0
     reference[1, 1] = [1e4, 3.0, 1e-3]
     noisy = reference * 1.1
     noisy[2, 2] = np.nan
-    page = tmp_path / "page.html"
-    flipbook.write_flipbook(page, "edges", reference, {"noisy": {"image": noisy}})
+    page = folder / "page.html"
+    flipbook.write_flipbook(page, "edges", reference, {"noisy": {"image": noisy}},
+                            crops=[(1, 1, 3, 2)])
+    return page, reference, noisy
+
+
+def test_rgbe_images_black_bright_and_nan(tmp_path):
+    page, reference, noisy = edge_case_page(tmp_path)
     entries = payload(page)["entries"]
     for entry, image in zip(entries, (reference, noisy)):
         mantissa, stored = np.split(png(entry["rgbe"]).astype(float), 2)
@@ -123,6 +130,7 @@ def test_rgbe_images_black_bright_and_nan(tmp_path):
         assert decoded[0, 0].tolist() == [0, 0, 0]
     indices, colors = palette_png(entries[1]["maps"]["relse"])
     assert colors[indices[2, 2]].tolist() == [255, 0, 255]  # BAD_COLOR
+    assert entries[1]["relmse"] is None  # NaN is no JSON
 
 
 @pytest.mark.parametrize("change, message", [
@@ -155,6 +163,12 @@ def test_check_html_needs_chromium(tmp_path):
     page.write_text("<!doctype html>")
     run = _check_command(str(page), "--chromium", str(tmp_path / "no-such-browser"))
     assert run.returncode != 0 and "no chromium binary found" in run.stderr
+
+
+@needs_chromium
+def test_self_test_passes_on_the_edge_case_page(tmp_path):
+    passed, verdict = check_html.self_test(edge_case_page(tmp_path)[0], CHROMIUM)
+    assert passed, verdict
 
 
 @needs_chromium
