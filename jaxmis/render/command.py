@@ -69,7 +69,8 @@ def add_render_parser(subparsers) -> None:
     p = subparsers.add_parser("render", help="render a scene with an MIS strategy",
                               description="Direct illumination with selectable techniques "
                               "and MIS strategies, per-pixel optimal MIS included.")
-    p.add_argument("scene", help="built-in scene name (veach, tilted, many-lights) or .xml file")
+    p.add_argument("scene", help="built-in scene name (veach, tilted, many-lights, boards, "
+                   "room) or .xml file")
     p.add_argument("--strategy", default="power", choices=STRATEGIES)
     p.add_argument("--techniques", type=_techniques, default=("bsdf", "spherical"),
                    help=f"comma-separated, of {', '.join(TECHNIQUES)} (default bsdf,spherical)")
@@ -102,6 +103,12 @@ def add_render_parser(subparsers) -> None:
     p.add_argument("--max-nonfinite", type=real(0, 1), default=1e-3,
                    help="fail (status 2, no output) when more than this fraction of the samples "
                    "is non-finite (default 1e-3); the message names their materials and lights")
+    diag = p.add_argument_group("diagnostics", "change the integrand, to decompose variance")
+    diag.add_argument("--no-camera-jitter", dest="camera_jitter", action="store_false",
+                      help="one fixed camera sample per pixel, the same in every pass")
+    diag.add_argument("--no-visibility", dest="visibility", action="store_false",
+                      help="technique rays see the emitters only (unoccluded direct light; "
+                      "camera rays still see everything)")
     p.add_argument("--checkpoint", type=output_file, metavar="PATH",
                    help="write the render's state to PATH (+ PATH.json) periodically, at the "
                    "end and when interrupted")
@@ -132,7 +139,8 @@ def _render(args) -> int:
         strategy=make_strategy(args.strategy, **options), techniques=args.techniques,
         light_selection=args.light_selection, spp=args.spp, time_budget=args.time_budget,
         seed=args.seed, resolution=args.resolution, layers=args.layers,
-        max_nonfinite=args.max_nonfinite)
+        max_nonfinite=args.max_nonfinite, camera_jitter=args.camera_jitter,
+        visibility=args.visibility)
     scene = load_any_scene(args.scene)
     result = render(scene, config, progress=not args.quiet, checkpoint=args.checkpoint,
                     checkpoint_seconds=args.checkpoint_every, resume=args.resume)

@@ -77,6 +77,8 @@ class Static(NamedTuple):
     height: int
     npasses: int
     devices: int = 1  # the samples are split in this many equal shards, one per device
+    camera_jitter: bool = True  # diagnostics (`RenderConfig`)
+    visibility: bool = True
 
 
 class NonFinite(NamedTuple):
@@ -106,7 +108,10 @@ def _samples(cam, seed, pass0, pixels, st: Static):
     pass_index = jnp.broadcast_to(pass_index, (st.devices, pass_index.shape[1])).reshape(-1)
     dims = CAMERA_DIMS + RANDOMS_PER_SLOT * len(st.techniques)
     u = uniforms(seed, pass_index, pixel, dims, cam[0].dtype)
-    o, d = pixel_rays(st.width, st.height, cam, pixel, u[0], u[1])
+    # without camera jitter every pass takes pass 0's: one fixed camera sample per pixel
+    jitter = (u[:CAMERA_DIMS] if st.camera_jitter
+              else uniforms(seed, 0, pixel, CAMERA_DIMS, cam[0].dtype))
+    o, d = pixel_rays(st.width, st.height, cam, pixel, *jitter)
     return Vec3(*o), Vec3(*d), u[CAMERA_DIMS:]
 
 
@@ -127,12 +132,25 @@ def _shade(arrays: SceneArrays, cam, seed, pass0, pixels, prim, *, st: Static):
     return shade(arrays, st.techniques, o, d, prim, u)
 
 
+def _technique_geometry(arrays: SceneArrays, rows, st: Static):
+    """Triangle rows (None: Embree's) and sphere radii that technique rays intersect: all, or
+    without `st.visibility` the emitters' only (zero edges fail the determinant test, a NaN
+    radius has no root)."""
+    if st.visibility:
+        return rows, arrays.radii
+    emits = arrays.prim_light >= 0
+    num_tri = arrays.faces.shape[0]
+    if rows is not None:
+        rows = jnp.where(emits[:num_tri, None], rows, 0.0)
+    return rows, jnp.where(emits[num_tri:], arrays.radii, jnp.nan)
+
+
 @functools.partial(jax.jit, static_argnames="st")
 def _technique_hits(arrays: SceneArrays, sh, *, st: Static):
     """In-kernel hits of the technique rays: `(hit_prim, visible)`, `[S, K]` each."""
     rays = rays_of(sh, st.techniques, st.eps)
-    hits = closest_hits(triangle_rows(arrays.vertices, arrays.faces), arrays.centers,
-                        arrays.radii, [(o, d, tmax, None) for o, d, tmax in rays])
+    rows, radii = _technique_geometry(arrays, triangle_rows(arrays.vertices, arrays.faces), st)
+    hits = closest_hits(rows, arrays.centers, radii, [(o, d, tmax, None) for o, d, tmax in rays])
     return jnp.stack([p for _, p in hits]), jnp.stack([p < 0 for _, p in hits])
 
 
@@ -178,7 +196,7 @@ def _evaluate_embree(arrays: SceneArrays, sh, tri_prim, tri_t, tri_blocked, *, s
     queries = [(o, d, tri_t[s].astype(o.x.dtype), tri_prim[s]) if name == BSDF
                else (o, d, tmax, jnp.where(tri_blocked[s], 0, -1))
                for s, ((o, d, tmax), name) in enumerate(zip(rays, st.techniques.names))]
-    hits = closest_hits(None, arrays.centers, arrays.radii, queries,
+    hits = closest_hits(None, arrays.centers, _technique_geometry(arrays, None, st)[1], queries,
                         num_triangles=arrays.faces.shape[0])
     hit_prim = tuple(p for _, p in hits)
     visible = tuple(p < 0 for _, p in hits)
@@ -219,7 +237,7 @@ def _finish(parts, sh, *, npasses: int, devices: int, num_materials: int, num_li
 
 def _static(p: PreparedScene, npasses: int, devices: int = 1) -> Static:
     return Static(p.techniques, p.tracer.epsilon, p.camera.width, p.camera.height, npasses,
-                  devices)
+                  devices, p.camera_jitter, p.visibility)
 
 
 def _put(like, a, slot_axis=False):
@@ -236,6 +254,7 @@ def _trace_embree(p: PreparedScene, arrays, cam, seed, pass0, pixels, st: Static
     time and the time waited on kernels."""
     tech, tracer = st.techniques, p.tracer
     with_t = tracer.num_spheres > 0
+    rays_tracer, ids = p.emitter_tracer or (tracer, None)  # technique rays' triangles
     t0 = time.perf_counter()
     o, d = (np.asarray(a) for a in _camera_rays(cam, seed, pass0, pixels, st=st))
     t1 = time.perf_counter()
@@ -253,12 +272,12 @@ def _trace_embree(p: PreparedScene, arrays, cam, seed, pass0, pixels, st: Static
     blocked = np.zeros((len(tech), k), bool)
     for s, name in enumerate(tech.names):
         if name == BSDF:
-            hp, ht = tracer.triangle_hits(ro[s], rd[s], with_t=with_t)
-            hit_prim[s] = hp
+            hp, ht = rays_tracer.triangle_hits(ro[s], rd[s], with_t=with_t)
+            hit_prim[s] = hp if ids is None else np.where(hp >= 0, ids[np.maximum(hp, 0)], -1)
             if ht is not None:
                 hit_t[s] = ht
         else:
-            blocked[s] = tracer.triangles_occluded(ro[s], rd[s], rt[s])
+            blocked[s] = rays_tracer.triangles_occluded(ro[s], rd[s], rt[s])
     t4 = time.perf_counter()
     timing["jax"] += (t1 - t0) + (t3 - t2)
     timing["embree"] += (t2 - t1) + (t4 - t3)

@@ -6,7 +6,7 @@ import dataclasses
 import jax.numpy as jnp
 import numpy as np
 
-from ..geometry import PerspectiveCamera, RayTracer, Spheres, merge
+from ..geometry import PerspectiveCamera, RayTracer, Spheres, TriangleMesh, merge
 from . import bsdf as B
 from . import lights as L
 from .integrator import SceneArrays, TechniqueSet
@@ -29,6 +29,10 @@ class PreparedScene:
     in_kernel: bool  # intersect inside the kernels (small scenes) rather than with Embree
     material_names: tuple[str, ...]  # per material id: the shapes that use it
     light_names: tuple[str, ...]  # per light group (`techniques.groups`): its shape's name
+    camera_jitter: bool = True  # diagnostics: see `RenderConfig`
+    visibility: bool = True
+    # visibility off, Embree path: a tracer over the emitting triangles and their global ids
+    emitter_tracer: tuple[RayTracer, np.ndarray] | None = None
 
 
 def _lights_of(shape) -> list:
@@ -113,5 +117,11 @@ def prepare(scene: Scene, config, dtype=jnp.float32) -> PreparedScene:
     for s in scene.shapes:
         users[material_id[s.material]].append(_shape_name(s, scene))
     material_names = tuple(", ".join(u) for u in users)
+    emitter_tracer = None
+    if not config.visibility and not in_kernel:
+        faces = np.flatnonzero(prim_light[:num_tri] >= 0).astype(np.int32)
+        mesh = TriangleMesh(merged.vertices, merged.faces[faces]) if meshes else None
+        emitter_tracer = (RayTracer(mesh, threads=config.threads, chunk_size=1 << 14), faces)
     return PreparedScene(tracer, arrays, camera, techniques, in_kernel, material_names,
-                         tuple(light_names))
+                         tuple(light_names), config.camera_jitter, config.visibility,
+                         emitter_tracer)

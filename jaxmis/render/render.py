@@ -41,7 +41,18 @@ class RenderConfig:
     `Optimal()`, `OptimalProgressive(update=4)`); a strategy name stands for that strategy
     with its default parameters. `spp=None` takes the scene's default; `time_budget`
     (seconds) renders passes until the budget is spent (equal-time comparisons; the final
-    solve counts inside the budget) instead."""
+    solve counts inside the budget) instead.
+
+    Diagnostics (they change the integrand, not only its estimate; both default to on):
+
+    - `camera_jitter=False`: one fixed camera sample per pixel, the same in every pass (pass
+      0's sub-pixel jitter, so still a random point of the pixel): the pixel footprint adds
+      no variance, and the image converges to the integrand at that one camera ray.
+    - `visibility=False`: technique rays ignore every non-emitting primitive: a light sample
+      is blocked only by another emitter in front of it (with one light, never) and a BSDF
+      ray reaches the first emitter along it, so each pixel integrates the unoccluded
+      direct light. Camera rays still hit all geometry.
+    """
 
     strategy: Strategy | str = Power()
     techniques: tuple[str, ...] = ("bsdf", "spherical")
@@ -55,6 +66,8 @@ class RenderConfig:
     threads: int | None = None
     intersect: str = "auto"  # 'kernel' (small scenes), 'embree' or 'auto' (by triangle count)
     max_nonfinite: float = 1e-3  # fraction of non-finite samples above which render() raises
+    camera_jitter: bool = True  # diagnostics: see above
+    visibility: bool = True
 
     def __post_init__(self):
         if isinstance(self.strategy, str):
@@ -124,6 +137,9 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
         raise ValueError(f"time budget must be positive, got {config.time_budget}")
     if not 0 <= config.max_nonfinite <= 1:
         raise ValueError(f"max_nonfinite must be in [0, 1], got {config.max_nonfinite}")
+    for name in ("camera_jitter", "visibility"):
+        if not isinstance(getattr(config, name), bool):
+            raise ValueError(f"{name} must be True or False, got {getattr(config, name)!r}")
     spp = config.spp if config.spp is not None else scene.sensor.spp
     strategy = config.strategy
     check_strategy(strategy, config.techniques)
@@ -351,7 +367,8 @@ def _checkpoint_key(scene: Scene, config: RenderConfig, prepared: PreparedScene)
         "strategy": {"name": strategy.name, **dataclasses.asdict(strategy)},
         "techniques": list(config.techniques), "technique_slots": list(prepared.techniques.labels),
         "light_selection": config.light_selection, "seed": config.seed,
-        "resolution": [prepared.camera.width, prepared.camera.height]}))
+        "resolution": [prepared.camera.width, prepared.camera.height],
+        "camera_jitter": config.camera_jitter, "visibility": config.visibility}))
 
 
 def _write_checkpoint(path, key: dict, snapshot, layout: _Layout) -> None:
