@@ -19,6 +19,8 @@ from jaxmis.mitsuba import (
     save_scene,
 )
 from jaxmis.render import bsdf as B
+from jaxmis.render.builtin import builtin_scene
+from jaxmis.render.render import RenderConfig, render
 from jaxmis.render.scene import AreaEmitter, PointLight, Scene, Sensor, Shape
 from jaxmis.scenefile._xml import to_snake_case
 
@@ -524,3 +526,29 @@ def test_save_round_trip_files(tmp_path, name):
     back = load_scene(tmp_path / name)
     assert_same_scene(scene, back)
     compare_with_mitsuba(tmp_path / name, back)
+
+
+# ---------------------------------------------------------------------------------------
+# scene files of built-in scenes, checked in (experiments/write_scenes.py)
+# ---------------------------------------------------------------------------------------
+
+BUILTIN_FILES = pathlib.Path(__file__).parents[1] / "experiments" / "scenes"
+BUILTIN_FILE_NAMES = ["boards", "room"]
+
+
+@pytest.mark.parametrize("name", BUILTIN_FILE_NAMES)
+def test_builtin_scene_file_renders_the_same(name):
+    """The checked-in file holds the built-in scene (rerun experiments/write_scenes.py after
+    changing one) and renders the same image with the same seed."""
+    scene, back = builtin_scene(name), load_scene(BUILTIN_FILES / f"{name}.xml")
+    assert_same_scene(scene, back)
+    cfg = RenderConfig(strategy="power", techniques=("bsdf", "spherical", "parallel"), spp=2,
+                       seed=5, resolution=(12, 10))
+    ours, theirs = (render(s, cfg, progress=False).image for s in (scene, back))
+    np.testing.assert_allclose(theirs, ours, rtol=1e-6, atol=1e-7)
+
+
+@pytest.mark.parametrize("name", BUILTIN_FILE_NAMES)
+def test_builtin_scene_file_loads_in_mitsuba(name):
+    path = BUILTIN_FILES / f"{name}.xml"
+    compare_with_mitsuba(path, load_scene(path))

@@ -7,6 +7,12 @@
   sampling of the rectangle differ most).
 - `many-lights`: a closed room lit by a dozen lights (small spheres and rectangles) whose
   power spans about three orders of magnitude, for light-selection studies.
+- `boards`: one large rectangle light close above sixteen floating diffuse boards of many
+  tilts and azimuths that hardly shadow each other: almost only unoccluded direct light, where
+  spherical and parallel sampling differ with the angle between surface and light (38
+  triangles: intersected inside the kernels).
+- `room`: a closed room lit through a large window-sized light on one wall, with a table,
+  two chairs, a shelf and boxes casting shadows and penumbrae (Embree).
 
 Use `builtin_scene(name, width=..., height=..., spp=...)`, or the factories in
 `BUILTIN_SCENES` (each takes `width`, `height`, `spp` keywords). All cameras use
@@ -19,12 +25,12 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..geometry.mesh import cube, rectangle
+from ..geometry.mesh import cube, merge, rectangle
 from ..geometry.transform import compose, look_at, rotate, scale, translate
 from .bsdf import diffuse, rough_conductor, rough_plastic, two_sided
 from .scene import AreaEmitter, Scene, Sensor, Shape
 
-__all__ = ["BUILTIN_SCENES", "builtin_scene", "many_lights", "tilted", "veach"]
+__all__ = ["BUILTIN_SCENES", "boards", "builtin_scene", "many_lights", "room", "tilted", "veach"]
 
 _X, _Y, _Z = (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)
 
@@ -221,11 +227,137 @@ def many_lights(width: int = 256, height: int = 256, spp: int = 16) -> Scene:
 
 
 # ---------------------------------------------------------------------------------------
+# boards
+# ---------------------------------------------------------------------------------------
+
+# (tilt from the horizontal, azimuth of the tilted normal, centre) of each board, degrees;
+# a 4 x 4 grid of pitch 0.9 under the light, centres 0.35-1.1 high
+_BOARDS = (
+    (0.0, 0.0, (-1.35, 0.55, -1.35)), (89.0, 20.0, (-0.45, 0.9, -1.35)),
+    (45.0, 300.0, (0.45, 0.45, -1.35)), (70.0, 250.0, (1.35, 1.1, -1.35)),
+    (15.0, 160.0, (-1.35, 0.85, -0.45)), (80.0, 110.0, (-0.45, 0.5, -0.45)),
+    (30.0, 60.0, (0.45, 1.05, -0.45)), (87.0, 200.0, (1.35, 0.6, -0.45)),
+    (60.0, 330.0, (-1.35, 0.75, 0.45)), (8.0, 140.0, (-0.45, 0.95, 0.45)),
+    (84.0, 45.0, (0.45, 0.7, 0.45)), (35.0, 230.0, (1.35, 0.35, 0.45)),
+    (90.0, 95.0, (-1.35, 0.4, 1.35)), (55.0, 120.0, (-0.45, 0.8, 1.35)),
+    (40.0, 20.0, (0.45, 0.4, 1.35)), (22.0, 270.0, (1.35, 0.95, 1.35)),
+)
+
+
+def boards(width: int = 256, height: int = 256, spp: int = 16) -> Scene:
+    """Diffuse boards of many orientations under one large rectangle light, almost unoccluded.
+
+    Light: a 3.2 × 3.2 square (x, z ∈ [-1.6, 1.6]) at y = 1.6 facing down, radiance
+    (3, 2.85, 2.55); it spans 78°-139° (along x) as seen from the board centres, which are
+    0.5-1.25 below it. Boards: sixteen two-sided diffuse 0.76 × 0.52 rectangles floating on
+    a 4 × 4 grid of pitch 0.9 (centres x, z ∈ {-1.35, -0.45, 0.45, 1.35}, 0.35 to 1.1
+    high), tilted 0° (parallel to the light), 8°, 15°, 22°, 30°, 35°, 40°, 45°, 55°, 60°,
+    70°, 80°, 84°, 87°, 89° and 90° (perpendicular) from the horizontal, with their normals
+    turned to azimuths all around (`_BOARDS`; steep boards show the camera a side the light
+    reaches), reflectance grey 0.5, warm (0.7, 0.5, 0.3) or cool (0.3, 0.45, 0.7) in turn;
+    board tops 0.26-1.1 below the light plane. They are far enough apart to shadow each
+    other little. A diffuse floor (y = 0, 20 × 20, 0.4) and back wall (z = -3.5, 20 × 4,
+    0.4). Camera at (0, 1.5, 3), just below the light, looking at (0, 0.1, 0.1), horizontal
+    fov 58°: the boards, the floor and the back wall, and the light only as a thin strip seen
+    edge-on at the top (4% of the pixels). 38 triangles (in-kernel intersection).
+    """
+    colours = (diffuse(0.5), diffuse((0.7, 0.5, 0.3)), diffuse((0.3, 0.45, 0.7)))
+    shapes = [
+        _rect("floor", diffuse(0.4), scale(10.0), rotate(_X, -90.0)),
+        _rect("backwall", diffuse(0.4), scale((10.0, 2.0, 1.0)), translate((0.0, 2.0, -3.5))),
+    ]
+    for i, (tilt, azimuth, centre) in enumerate(_BOARDS):
+        # rotate(x, -90) lays the board flat facing up; rotate(x, tilt) tips its normal to +z
+        shapes.append(_rect(f"board{i:02d}_tilt{tilt:g}", two_sided(colours[i % 3]),
+                            scale((0.38, 0.26, 1.0)), rotate(_X, tilt - 90.0),
+                            rotate(_Y, azimuth), translate(centre)))
+    shapes.append(_rect("light", diffuse(0.0), scale((1.6, 1.6, 1.0)), rotate(_X, 90.0),
+                        translate((0.0, 1.6, 0.0)), emitter=AreaEmitter((3.0, 2.85, 2.55))))
+    sensor = _sensor((0.0, 1.5, 3.0), (0.0, 0.1, 0.1), 58.0, width, height, spp)
+    return Scene("boards", sensor, tuple(shapes))
+
+
+# ---------------------------------------------------------------------------------------
+# room
+# ---------------------------------------------------------------------------------------
+
+
+def _boxes(*boxes, turn: float = 0.0, at=(0.0, 0.0, 0.0)):
+    """One mesh of boxes given as (half sizes, centre), turned by `turn` degrees about the
+    vertical and moved to `at`."""
+    return merge([cube(compose(scale(h), translate(c), rotate(_Y, turn), translate(at)))
+                  for h, c in boxes])[0]
+
+
+def _chair():
+    """A chair at the origin facing -z: seat 0.44 × 0.44 at 0.45 high, four legs, back."""
+    legs = [((0.02, 0.21, 0.02), (x, 0.21, z)) for x in (-0.19, 0.19) for z in (-0.19, 0.19)]
+    return [((0.22, 0.025, 0.22), (0.0, 0.445, 0.0)), *legs,
+            ((0.22, 0.25, 0.02), (0.0, 0.72, 0.2))]
+
+
+def room(width: int = 256, height: int = 256, spp: int = 16) -> Scene:
+    """A furnished room lit through a window-sized light on one wall.
+
+    Room x, z ∈ [-3, 3], y ∈ [0, 2.8], walls facing inwards (diffuse): floor (0.55, 0.45,
+    0.35), ceiling 0.75, the other walls 0.6. Light: a 2.4 × 1.8 rectangle on the left wall
+    (x = -3 + 1e-3, z ∈ [-1.5, 0.9], y ∈ [0.5, 2.3]) facing +x, radiance (12, 11.4, 10),
+    perpendicular to the floor. Furniture (diffuse boxes, each piece one mesh): a table (top
+    1.6 × 1.0 × 0.05 at 0.72-0.77 high over x ∈ [-2.1, -0.5], z ∈ [-0.7, 0.3], 0.9 to 2.5
+    from the window; four 0.06-square legs), a chair on either side of it (seat 0.44 square
+    at 0.45 high, four legs, back up to 0.97), a shelf against the back wall (1.2 wide, 0.36
+    deep, 1.8 high: two sides and four boards, centre x = 0.3), a box on the floor by the
+    window, one on the table and one on the shelf. The table and chairs cast shadows with
+    wide penumbrae across the floor. Camera at (2, 1.55, 2.2) looking at (-1.3, 0.55, -0.5),
+    horizontal fov 62°; the window fills about a tenth of the view. 326 triangles (Embree).
+    """
+    w, h, off = 3.0, 2.8, 1e-3
+    wall = diffuse(0.6)
+    wood, fabric = diffuse((0.55, 0.35, 0.2)), diffuse((0.25, 0.35, 0.55))
+    table = [((0.8, 0.025, 0.5), (0.0, 0.745, 0.0))] + [
+        ((0.03, 0.36, 0.03), (x, 0.36, z)) for x in (-0.74, 0.74) for z in (-0.44, 0.44)]
+    shelf = [((0.015, 0.9, 0.18), (x, 0.9, 0.0)) for x in (-0.6, 0.6)] + [
+        ((0.585, 0.015, 0.18), (0.0, y, 0.0)) for y in (0.015, 0.6, 1.2, 1.785)]
+    shapes = [
+        _rect("floor", diffuse((0.55, 0.45, 0.35)), scale(w), rotate(_X, -90.0)),
+        _rect("ceiling", diffuse(0.75), scale(w), rotate(_X, 90.0), translate((0.0, h, 0.0))),
+        _rect("backwall", wall, scale((w, h / 2, 1.0)), translate((0.0, h / 2, -w))),
+        _rect("frontwall", wall, scale((w, h / 2, 1.0)), rotate(_Y, 180.0),
+              translate((0.0, h / 2, w))),
+        _rect("leftwall", wall, scale((w, h / 2, 1.0)), rotate(_Y, 90.0),
+              translate((-w, h / 2, 0.0))),
+        _rect("rightwall", wall, scale((w, h / 2, 1.0)), rotate(_Y, -90.0),
+              translate((w, h / 2, 0.0))),
+        Shape(material=wood, mesh=_boxes(*table, at=(-1.3, 0.0, -0.2)), name="table"),
+        Shape(material=fabric, mesh=_boxes(*_chair(), turn=180.0, at=(-1.4, 0.0, 0.55)),
+              name="chair_front"),
+        Shape(material=fabric, mesh=_boxes(*_chair(), turn=-15.0, at=(-1.2, 0.0, -0.95)),
+              name="chair_back"),
+        Shape(material=wood, mesh=_boxes(*shelf, at=(0.3, 0.0, -w + 0.19)), name="shelf"),
+        Shape(material=diffuse(0.5), mesh=_boxes(((0.3, 0.25, 0.25), (0.0, 0.25, 0.0)),
+                                                 turn=20.0, at=(-2.2, 0.0, 1.6)),
+              name="box_floor"),
+        Shape(material=diffuse((0.7, 0.2, 0.15)), mesh=_boxes(
+            ((0.15, 0.1, 0.1), (0.0, 0.87, 0.0)), turn=30.0, at=(-1.05, 0.0, -0.3)),
+              name="box_table"),
+        Shape(material=diffuse((0.2, 0.5, 0.25)), mesh=_boxes(
+            ((0.12, 0.12, 0.12), (0.0, 0.735, 0.0)), turn=10.0, at=(0.05, 0.0, -w + 0.19)),
+              name="box_shelf"),
+        _rect("window", diffuse(0.0), scale((1.2, 0.9, 1.0)), rotate(_Y, 90.0),
+              translate((-w + off, 1.4, -0.3)), emitter=AreaEmitter((12.0, 11.4, 10.0))),
+    ]
+    sensor = _sensor((2.0, 1.55, 2.2), (-1.3, 0.55, -0.5), 62.0, width, height, spp)
+    return Scene("room", sensor, tuple(shapes))
+
+
+# ---------------------------------------------------------------------------------------
 
 BUILTIN_SCENES: dict[str, Callable[..., Scene]] = {
     "veach": veach,
     "tilted": tilted,
     "many-lights": many_lights,
+    "boards": boards,
+    "room": room,
 }
 
 
