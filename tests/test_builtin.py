@@ -6,6 +6,8 @@ import pytest
 from jaxmis.geometry import PerspectiveCamera, RayTracer, Spheres, merge
 from jaxmis.render.bsdf import CONDUCTOR, LAMBERTIAN, PLASTIC, Material, MaterialTable
 from jaxmis.render.builtin import BUILTIN_SCENES, VEACH_RADII, builtin_scene
+from jaxmis.render.prepare import IN_KERNEL_MAX_TRIANGLES, prepare
+from jaxmis.render.render import RenderConfig
 from jaxmis.render.scene import AreaEmitter, Scene, Sensor, Shape
 
 NAMES = sorted(BUILTIN_SCENES)
@@ -46,7 +48,7 @@ def scene(request) -> Scene:
 
 
 def test_registry():
-    assert {"veach", "tilted", "many-lights"} <= set(BUILTIN_SCENES)
+    assert {"veach", "tilted", "many-lights", "boards", "room"} <= set(BUILTIN_SCENES)
     for name, factory in BUILTIN_SCENES.items():
         assert factory().name == name
 
@@ -244,3 +246,77 @@ def test_overrides(name):
 def test_bad_overrides(bad):
     with pytest.raises(ValueError):
         builtin_scene("veach", **bad)
+
+
+def _light_points(light, rng, n):
+    v = light.mesh.vertices
+    u = rng.random((n, 2))
+    return v[0] + u[:, :1] * (v[1] - v[0]) + u[:, 1:] * (v[3] - v[0])
+
+
+def _visible_fraction(rt, p, n, light, rng, samples=64):
+    """Per point `p` (normals `n`), the fraction of uniform points on the rectangle `light`
+    that the point sees (shadow rays from the side facing each light point)."""
+    y = _light_points(light, rng, len(p) * samples).reshape(len(p), samples, 3)
+    pp = np.repeat(p[:, None], samples, 1).reshape(-1, 3)
+    nn = np.repeat(n[:, None], samples, 1).reshape(-1, 3)
+    d = y.reshape(-1, 3) - pp
+    a = rt.offset_origin(pp, nn, d)
+    return (~rt.occluded(a, y.reshape(-1, 3) - a, 1 - 1e-4)).reshape(len(p), samples).mean(1)
+
+
+def test_boards_orientations_and_little_shadowing():
+    scene = builtin_scene("boards")
+    (light,) = scene.emitters
+    assert light.rectangle and light.mesh.face_normals()[0] @ [0, -1, 0] > 0.999
+    triangles = sum(s.mesh.num_faces for s in scene.shapes)
+    assert triangles <= IN_KERNEL_MAX_TRIANGLES
+    assert prepare(scene, RenderConfig()).in_kernel
+    boards = [s for s in scene.shapes if s.name.startswith("board")]
+    assert len(boards) >= 12 and all(s.rectangle and s.material.twosided for s in boards)
+    normals = np.array([s.mesh.face_normals()[0] for s in boards])
+    normals *= np.sign(normals[:, 1:2] + 1e-12)  # the side facing up
+    cosines = normals[:, 1]
+    # parallel to the light, perpendicular to it, and every tilt between
+    assert cosines.max() > 0.999 and cosines.min() < 0.01
+    assert np.histogram(np.degrees(np.arccos(np.clip(cosines, -1, 1))), bins=6,
+                        range=(0, 90))[0].min() >= 1
+    # the tilted ones face every way
+    azimuth = np.degrees(np.arctan2(normals[:, 0], normals[:, 2]))[cosines < 0.9]
+    assert np.histogram(azimuth, bins=4, range=(-180, 180))[0].min() >= 2
+    # a large light, near: from every board centre it spans more than 75 degrees
+    y_light = light.mesh.vertices[0, 1]
+    centres = np.array([s.mesh.vertices.mean(0) for s in boards])
+    assert np.all(light.mesh.vertices[:, 1] == y_light)
+    assert np.all(2 * np.degrees(np.arctan(1.6 / (y_light - centres[:, 1]))) > 75)
+    # boards hardly shadow each other (nor does anything else)
+    rt, _ = _tracer(scene)
+    rng = np.random.default_rng(2)
+    seen = []
+    for s, n in zip(boards, normals):
+        p = _light_points(s, rng, 64)
+        seen.append(_visible_fraction(rt, p, np.broadcast_to(n, p.shape), light, rng).mean())
+    seen = np.array(seen)
+    assert seen.mean() > 0.98 and seen.min() > 0.94, seen.round(3)
+
+
+def test_room_closed_window_and_penumbrae():
+    scene = builtin_scene("room")
+    (light,) = scene.emitters
+    assert light.rectangle and abs(light.mesh.face_normals()[0][1]) < 1e-9  # on a wall
+    assert light.mesh.area() > 4
+    furniture = {"table", "chair_front", "chair_back", "shelf"}
+    assert furniture <= {s.name for s in scene.shapes}
+    rt, _ = _tracer(scene)
+    rng = np.random.default_rng(3)
+    d = rng.normal(size=(2000, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    h = rt.closest_hit(np.broadcast_to(scene.sensor.to_world[:3, 3], d.shape), d)
+    assert np.all(h.prim >= 0)  # closed
+    # the furniture casts shadows, with wide penumbrae, across the floor
+    g = np.linspace(-2.9, 2.9, 30)
+    p = np.stack([*np.meshgrid(g, g)], -1).reshape(-1, 2)
+    p = np.stack([p[:, 0], np.zeros(len(p)), p[:, 1]], -1)
+    seen = _visible_fraction(rt, p, np.broadcast_to([0.0, 1.0, 0.0], p.shape), light, rng)
+    umbra, penumbra = np.mean(seen == 0), np.mean((seen > 0) & (seen < 1))
+    assert umbra > 0.01 and penumbra > 0.3 and np.mean(seen == 1) > 0.1, (umbra, penumbra)

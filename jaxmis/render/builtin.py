@@ -230,17 +230,17 @@ def many_lights(width: int = 256, height: int = 256, spp: int = 16) -> Scene:
 # boards
 # ---------------------------------------------------------------------------------------
 
-# (tilt from the horizontal, azimuth of the tilted normal, centre) of each board, degrees;
-# a 4 x 4 grid of pitch 0.9 under the light, centres 0.35-1.1 high
+# (tilt from the horizontal and azimuth of the tilted normal in degrees, centre (x, z)) of
+# each board: a 4 x 4 grid of pitch 0.9 under the light
 _BOARDS = (
-    (0.0, 0.0, (-1.35, 0.55, -1.35)), (89.0, 20.0, (-0.45, 0.9, -1.35)),
-    (45.0, 300.0, (0.45, 0.45, -1.35)), (70.0, 250.0, (1.35, 1.1, -1.35)),
-    (15.0, 160.0, (-1.35, 0.85, -0.45)), (80.0, 110.0, (-0.45, 0.5, -0.45)),
-    (30.0, 60.0, (0.45, 1.05, -0.45)), (87.0, 200.0, (1.35, 0.6, -0.45)),
-    (60.0, 330.0, (-1.35, 0.75, 0.45)), (8.0, 140.0, (-0.45, 0.95, 0.45)),
-    (84.0, 45.0, (0.45, 0.7, 0.45)), (35.0, 230.0, (1.35, 0.35, 0.45)),
-    (90.0, 95.0, (-1.35, 0.4, 1.35)), (55.0, 120.0, (-0.45, 0.8, 1.35)),
-    (40.0, 20.0, (0.45, 0.4, 1.35)), (22.0, 270.0, (1.35, 0.95, 1.35)),
+    (0.0, 0.0, (-1.35, -1.35)), (89.0, 20.0, (-0.45, -1.35)),
+    (45.0, 300.0, (0.45, -1.35)), (70.0, 250.0, (1.35, -1.35)),
+    (15.0, 160.0, (-1.35, -0.45)), (80.0, 110.0, (-0.45, -0.45)),
+    (30.0, 60.0, (0.45, -0.45)), (87.0, 200.0, (1.35, -0.45)),
+    (60.0, 330.0, (-1.35, 0.45)), (8.0, 140.0, (-0.45, 0.45)),
+    (84.0, 45.0, (0.45, 0.45)), (35.0, 230.0, (1.35, 0.45)),
+    (90.0, 95.0, (-1.35, 1.35)), (55.0, 120.0, (-0.45, 1.35)),
+    (40.0, 20.0, (0.45, 1.35)), (22.0, 270.0, (1.35, 1.35)),
 )
 
 
@@ -248,32 +248,32 @@ def boards(width: int = 256, height: int = 256, spp: int = 16) -> Scene:
     """Diffuse boards of many orientations under one large rectangle light, almost unoccluded.
 
     Light: a 3.2 × 3.2 square (x, z ∈ [-1.6, 1.6]) at y = 1.6 facing down, radiance
-    (3, 2.85, 2.55); it spans 78°-139° (along x) as seen from the board centres, which are
-    0.5-1.25 below it. Boards: sixteen two-sided diffuse 0.76 × 0.52 rectangles floating on
-    a 4 × 4 grid of pitch 0.9 (centres x, z ∈ {-1.35, -0.45, 0.45, 1.35}, 0.35 to 1.1
-    high), tilted 0° (parallel to the light), 8°, 15°, 22°, 30°, 35°, 40°, 45°, 55°, 60°,
-    70°, 80°, 84°, 87°, 89° and 90° (perpendicular) from the horizontal, with their normals
-    turned to azimuths all around (`_BOARDS`; steep boards show the camera a side the light
-    reaches), reflectance grey 0.5, warm (0.7, 0.5, 0.3) or cool (0.3, 0.45, 0.7) in turn;
-    board tops 0.26-1.1 below the light plane. They are far enough apart to shadow each
-    other little. A diffuse floor (y = 0, 20 × 20, 0.4) and back wall (z = -3.5, 20 × 4,
-    0.4). Camera at (0, 1.5, 3), just below the light, looking at (0, 0.1, 0.1), horizontal
-    fov 58°: the boards, the floor and the back wall, and the light only as a thin strip seen
-    edge-on at the top (4% of the pixels). 38 triangles (in-kernel intersection).
+    (3, 2.85, 2.55), 1 above the board centres: seen from them it spans 85°-113° along x.
+    Boards: sixteen two-sided diffuse 0.68 × 0.47 rectangles floating on a 4 × 4 grid of
+    pitch 0.9 (centres x, z ∈ {-1.35, -0.45, 0.45, 1.35}, all at y = 0.6), tilted 0°
+    (parallel to the light), 8°, 15°, 22°, 30°, 35°, 40°, 45°, 55°, 60°, 70°, 80°, 84°,
+    87°, 89° and 90° (perpendicular) from the horizontal, their normals turned to azimuths
+    all around (`_BOARDS`), reflectance grey 0.5, warm (0.7, 0.5, 0.3) or cool (0.3, 0.45,
+    0.7) in turn. At one height they hardly shadow each other: a point on a board sees on
+    average 98.7% of the light (at least 95%). A diffuse floor (y = 0, 20 × 20, 0.4) and a
+    back wall just behind the light's edge (z = -2, 20 × 4, 0.4; perpendicular to the light).
+    Camera at (0, 1.5, 2.6), just below the light plane, looking 28° down at (0, 0.33, 0.39),
+    horizontal fov 60°: boards and floor, and the light only as a thin strip seen edge-on at
+    the top (1.5% of the pixels). 38 triangles (in-kernel intersection).
     """
     colours = (diffuse(0.5), diffuse((0.7, 0.5, 0.3)), diffuse((0.3, 0.45, 0.7)))
     shapes = [
         _rect("floor", diffuse(0.4), scale(10.0), rotate(_X, -90.0)),
-        _rect("backwall", diffuse(0.4), scale((10.0, 2.0, 1.0)), translate((0.0, 2.0, -3.5))),
+        _rect("backwall", diffuse(0.4), scale((10.0, 2.0, 1.0)), translate((0.0, 2.0, -2.0))),
     ]
-    for i, (tilt, azimuth, centre) in enumerate(_BOARDS):
+    for i, (tilt, azimuth, (x, z)) in enumerate(_BOARDS):
         # rotate(x, -90) lays the board flat facing up; rotate(x, tilt) tips its normal to +z
         shapes.append(_rect(f"board{i:02d}_tilt{tilt:g}", two_sided(colours[i % 3]),
-                            scale((0.38, 0.26, 1.0)), rotate(_X, tilt - 90.0),
-                            rotate(_Y, azimuth), translate(centre)))
+                            scale((0.34, 0.235, 1.0)), rotate(_X, tilt - 90.0),
+                            rotate(_Y, azimuth), translate((x, 0.6, z))))
     shapes.append(_rect("light", diffuse(0.0), scale((1.6, 1.6, 1.0)), rotate(_X, 90.0),
                         translate((0.0, 1.6, 0.0)), emitter=AreaEmitter((3.0, 2.85, 2.55))))
-    sensor = _sensor((0.0, 1.5, 3.0), (0.0, 0.1, 0.1), 58.0, width, height, spp)
+    sensor = _sensor((0.0, 1.5, 2.6), (0.0, 0.33, 0.39), 60.0, width, height, spp)
     return Scene("boards", sensor, tuple(shapes))
 
 
