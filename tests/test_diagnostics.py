@@ -46,10 +46,10 @@ def rendered(scene: str, **kw):
     return render(SCENES[scene], _config(**kw), progress=False)
 
 
-def camera_hits(scene: str, pass_index: int = 0, **kw):
+def camera_hits(scene: str, pass_index: int = 0, seed: int = 2, **kw):
     """`(points [K, 3] float64, prim [K])` of the camera rays of one pass."""
     p = prepare(SCENES[scene], _config(**kw))
-    sh, _, (prim, _, _) = trace_pass(p, p.arrays, PIXELS, 2, pass_index, {})
+    sh, _, (prim, _, _) = trace_pass(p, p.arrays, PIXELS, seed, pass_index, {})
     return np.stack([np.asarray(c, np.float64) for c in sh.x], -1), prim
 
 
@@ -73,13 +73,16 @@ def assert_matches(res, expected, mask, what: str):
 
 
 def test_fixed_camera_sample_is_the_same_in_every_pass():
-    """Without jitter every pass's camera ray is pass 0's (jittered, not the pixel centre)."""
+    """Without jitter every pass's (and seed's) camera ray is pass 0's with seed 0 (jittered,
+    not the pixel centre)."""
     x0, prim0 = camera_hits("occluded", 0, camera_jitter=False)
     for k in (1, 5, 17):
         x, prim = camera_hits("occluded", k, camera_jitter=False)
         np.testing.assert_array_equal(x, x0, err_msg=f"pass {k}")
         np.testing.assert_array_equal(prim, prim0)
-    np.testing.assert_array_equal(camera_hits("occluded", 0)[0], x0)  # pass 0's jitter
+    np.testing.assert_array_equal(camera_hits("occluded", 3, seed=9, camera_jitter=False)[0],
+                                  x0)
+    np.testing.assert_array_equal(camera_hits("occluded", 0, seed=0)[0], x0)
     assert np.all(np.abs(camera_hits("occluded", 1)[0] - x0).max(-1) > 0)
     cam = PerspectiveCamera(H.WIDTH, H.HEIGHT, SENSOR.fov, "x", SENSOR.to_world)
     o, d = (np.asarray(a, np.float64) for a in cam.generate_rays(
@@ -129,7 +132,8 @@ def test_no_visibility_unbiased(strategy):
                    visibility=False)
     x, _ = camera_hits("occluded", camera_jitter=False)
     expected = H.rect_radiance(x, (LIGHT,)).reshape(H.HEIGHT, H.WIDTH)
-    assert_matches(res, expected, always("plane", 1, camera_jitter=False), f"{strategy}, no visibility")
+    plane = always("plane", 1, camera_jitter=False)
+    assert_matches(res, expected, plane, f"{strategy}, no visibility")
 
 
 def test_options_checked_recorded_and_on_the_command_line(tmp_path):

@@ -61,6 +61,7 @@ if jax.config.jax_compilation_cache_dir is None:  # keep compiled kernels across
         "JAXMIS_COMPILATION_CACHE", os.path.expanduser("~/.cache/jaxmis/xla")))
 
 CAMERA_DIMS = 2  # random dimensions 0, 1: the pixel jitter; then 3 per technique slot
+FIXED_JITTER_SEED = seed_word(0)  # `Static.camera_jitter` off: the jitter of seed 0, pass 0
 IN_FLIGHT = 2  # work items traced concurrently on the Embree path
 MIN_DEVICE_PIXELS = 8192  # smaller shards are not worth a device (dispatch costs)
 # Passes per kernel call at most: each pass is a separate output of the compiled program, and
@@ -108,9 +109,10 @@ def _samples(cam, seed, pass0, pixels, st: Static):
     pass_index = jnp.broadcast_to(pass_index, (st.devices, pass_index.shape[1])).reshape(-1)
     dims = CAMERA_DIMS + RANDOMS_PER_SLOT * len(st.techniques)
     u = uniforms(seed, pass_index, pixel, dims, cam[0].dtype)
-    # without camera jitter every pass takes pass 0's: one fixed camera sample per pixel
+    # without camera jitter, every pass and seed takes pass 0's of seed 0: one fixed camera
+    # sample per pixel, so renders with different seeds share the integrand
     jitter = (u[:CAMERA_DIMS] if st.camera_jitter
-              else uniforms(seed, 0, pixel, CAMERA_DIMS, cam[0].dtype))
+              else uniforms(FIXED_JITTER_SEED, 0, pixel, CAMERA_DIMS, cam[0].dtype))
     o, d = pixel_rays(st.width, st.height, cam, pixel, *jitter)
     return Vec3(*o), Vec3(*d), u[CAMERA_DIMS:]
 

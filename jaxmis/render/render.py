@@ -45,9 +45,10 @@ class RenderConfig:
 
     Diagnostics (they change the integrand, not only its estimate; both default to on):
 
-    - `camera_jitter=False`: one fixed camera sample per pixel, the same in every pass (pass
-      0's sub-pixel jitter, so still a random point of the pixel): the pixel footprint adds
-      no variance, and the image converges to the integrand at that one camera ray.
+    - `camera_jitter=False`: one fixed camera sample per pixel, the same in every pass and
+      for every seed (the sub-pixel jitter of pass 0 with seed 0, so still a random point of
+      the pixel): the pixel footprint adds no variance, and the image converges to the
+      integrand at that one camera ray (renders with different seeds to the same image).
     - `visibility=False`: technique rays ignore every non-emitting primitive: a light sample
       is blocked only by another emitter in front of it (with one light, never) and a BSDF
       ray reaches the first emitter along it, so each pixel integrates the unoccluded
