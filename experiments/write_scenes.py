@@ -1,7 +1,7 @@
 """Write built-in scenes as Mitsuba 3 scene files, so that Mitsuba (or any loader) renders them.
 
 Usage: python experiments/write_scenes.py [--out experiments/scenes] [NAME ...]
-(default: `boards` and `room`). Meshes that are not rectangles go to `meshes/` beside the XML
+(default: `boards`, `boards-horizon` and `room`). Meshes that are not rectangles go to `meshes/` beside the XML
 files as PLY. `tests/test_mitsuba_load.py` checks that the checked-in files match the
 built-in scenes, so rerun this after changing one.
 """
@@ -12,7 +12,7 @@ from pathlib import Path
 from jaxmis.mitsuba import save_scene
 from jaxmis.render.builtin import BUILTIN_SCENES, builtin_scene
 
-SCENES = ("boards", "room")
+SCENES = ("boards", "boards-horizon", "room")
 
 
 def main(argv=None) -> None:

@@ -48,7 +48,8 @@ def scene(request) -> Scene:
 
 
 def test_registry():
-    assert {"veach", "tilted", "many-lights", "boards", "room"} <= set(BUILTIN_SCENES)
+    assert {"veach", "tilted", "many-lights", "boards", "boards-horizon", "room"} <= set(
+        BUILTIN_SCENES)
     for name, factory in BUILTIN_SCENES.items():
         assert factory().name == name
 
@@ -265,17 +266,49 @@ def _visible_fraction(rt, p, n, light, rng, samples=64):
     return (~rt.occluded(a, y.reshape(-1, 3) - a, 1 - 1e-4)).reshape(len(p), samples).mean(1)
 
 
-def test_boards_orientations_and_little_shadowing():
-    scene = builtin_scene("boards")
+def _boards(scene):
     (light,) = scene.emitters
-    assert light.rectangle and light.mesh.face_normals()[0] @ [0, -1, 0] > 0.999
-    triangles = sum(s.mesh.num_faces for s in scene.shapes)
-    assert triangles <= IN_KERNEL_MAX_TRIANGLES
-    assert prepare(scene, RenderConfig()).in_kernel
     boards = [s for s in scene.shapes if s.name.startswith("board")]
     assert len(boards) >= 12 and all(s.rectangle and s.material.twosided for s in boards)
     normals = np.array([s.mesh.face_normals()[0] for s in boards])
     normals *= np.sign(normals[:, 1:2] + 1e-12)  # the side facing up
+    return light, boards, normals
+
+
+def _hardly_shadowed(scene, boards, normals, light):
+    rt, _ = _tracer(scene)
+    rng = np.random.default_rng(2)
+    seen = []
+    for s, n in zip(boards, normals):
+        p = _light_points(s, rng, 64)
+        seen.append(_visible_fraction(rt, p, np.broadcast_to(n, p.shape), light, rng).mean())
+    seen = np.array(seen)
+    assert seen.mean() > 0.98 and seen.min() > 0.94, seen.round(3)
+
+
+def test_boards_face_the_whole_light_at_every_tilt():
+    scene = builtin_scene("boards")
+    light, boards, normals = _boards(scene)
+    assert light.rectangle and light.mesh.face_normals()[0] @ [0, -1, 0] > 0.999
+    assert prepare(scene, RenderConfig()).in_kernel
+    tilts = np.degrees(np.arccos(np.clip(normals[:, 1], -1, 1)))
+    assert tilts.min() < 0.01 and tilts.max() > 89.9
+    assert np.histogram(tilts, bins=6, range=(0, 90))[0].min() >= 1
+    # every light corner is well above every board's tangent plane
+    for s, n in zip(boards, normals):
+        to_corners = light.mesh.vertices - s.mesh.vertices.mean(0)
+        cosines = to_corners @ n / np.linalg.norm(to_corners, axis=1)
+        assert cosines.min() > np.sin(np.radians(40)), (s.name, cosines)
+    _hardly_shadowed(scene, boards, normals, light)
+
+
+def test_boards_horizon_orientations_and_little_shadowing():
+    scene = builtin_scene("boards-horizon")
+    light, boards, normals = _boards(scene)
+    assert light.rectangle and light.mesh.face_normals()[0] @ [0, -1, 0] > 0.999
+    triangles = sum(s.mesh.num_faces for s in scene.shapes)
+    assert triangles <= IN_KERNEL_MAX_TRIANGLES
+    assert prepare(scene, RenderConfig()).in_kernel
     cosines = normals[:, 1]
     # parallel to the light, perpendicular to it, and every tilt between
     assert cosines.max() > 0.999 and cosines.min() < 0.01
@@ -290,14 +323,7 @@ def test_boards_orientations_and_little_shadowing():
     assert np.all(light.mesh.vertices[:, 1] == y_light)
     assert np.all(2 * np.degrees(np.arctan(1.6 / (y_light - centres[:, 1]))) > 75)
     # boards hardly shadow each other (nor does anything else)
-    rt, _ = _tracer(scene)
-    rng = np.random.default_rng(2)
-    seen = []
-    for s, n in zip(boards, normals):
-        p = _light_points(s, rng, 64)
-        seen.append(_visible_fraction(rt, p, np.broadcast_to(n, p.shape), light, rng).mean())
-    seen = np.array(seen)
-    assert seen.mean() > 0.98 and seen.min() > 0.94, seen.round(3)
+    _hardly_shadowed(scene, boards, normals, light)
 
 
 def test_room_closed_window_and_penumbrae():

@@ -533,7 +533,7 @@ def test_save_round_trip_files(tmp_path, name):
 # ---------------------------------------------------------------------------------------
 
 BUILTIN_FILES = pathlib.Path(__file__).parents[1] / "experiments" / "scenes"
-BUILTIN_FILE_NAMES = ["boards", "room"]
+BUILTIN_FILE_NAMES = ["boards", "boards-horizon", "room"]
 
 
 @pytest.mark.parametrize("name", BUILTIN_FILE_NAMES)

@@ -7,10 +7,11 @@
   sampling of the rectangle differ most).
 - `many-lights`: a closed room lit by a dozen lights (small spheres and rectangles) whose
   power spans about three orders of magnitude, for light-selection studies.
-- `boards`: one large rectangle light close above sixteen floating diffuse boards of many
-  tilts and azimuths that hardly shadow each other: almost only unoccluded direct light, where
-  spherical and parallel sampling differ with the angle between surface and light (38
-  triangles: intersected inside the kernels).
+- `boards`: sixteen diffuse boards of every tilt from 0° to 90° facing one rectangle light,
+  each seeing all of it above its tangent plane, hardly shadowing each other: the case where
+  spherical + parallel sampling spans the diffuse integrand (38 triangles: in-kernel).
+- `boards-horizon`: a larger light close above boards of many tilts and azimuths, cut by most
+  boards' tangent planes (where that span breaks down).
 - `room`: a closed room lit through a large window-sized light on one wall, with a table,
   two chairs, a shelf and boxes casting shadows and penumbrae (Embree).
 
@@ -30,7 +31,8 @@ from ..geometry.transform import compose, look_at, rotate, scale, translate
 from .bsdf import diffuse, rough_conductor, rough_plastic, two_sided
 from .scene import AreaEmitter, Scene, Sensor, Shape
 
-__all__ = ["BUILTIN_SCENES", "boards", "builtin_scene", "many_lights", "room", "tilted", "veach"]
+__all__ = ["BUILTIN_SCENES", "boards", "boards_horizon", "builtin_scene", "many_lights", "room",
+           "tilted", "veach"]
 
 _X, _Y, _Z = (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)
 
@@ -230,9 +232,58 @@ def many_lights(width: int = 256, height: int = 256, spp: int = 16) -> Scene:
 # boards
 # ---------------------------------------------------------------------------------------
 
+# Boards facing the light: centres (x, y, z), rows rising with their distance from the light
+# (like seats of a stand, so that nearer boards do not shadow farther ones); each tilt goes to
+# the board whose direction to the light's centre is that far from the vertical (nearest
+# first), tipped towards the light's axis and turned sideways by the given azimuth offset.
+_FACING_CENTRES = tuple((x, 0.45 + 0.3 * row, z) for row, z in enumerate((-0.5, -1.2, -1.9, -2.6))
+                        for x in (-1.5, -0.5, 0.5, 1.5))
+_FACING_TILTS = (0, 8, 15, 22, 30, 35, 40, 45, 55, 60, 70, 80, 84, 87, 89, 90)
+_FACING_TURNS = (0, 30, -30, 20, -20, 35, -35, 10, -10, 25, -25, 15, -15, 30, -30, 0)
+_FACING_LIGHT_Y = 2.0
+
+
+def boards(width: int = 256, height: int = 256, spp: int = 16) -> Scene:
+    """Diffuse boards of every tilt from 0° to 90° facing one rectangle light, each seeing the
+    whole light above its tangent plane, almost unoccluded: the supplement's case, where
+    spherical (∝ 1) and parallel (∝ cos⁻³θ) densities together span the integrand ∝ cos θ.
+
+    Light: a 1.2 × 1.2 square (x, z ∈ [-0.6, 0.6]) at y = 2 facing down, radiance
+    (8, 7.6, 6.8); seen from the board centres it spans 30°-53°. Boards: sixteen two-sided diffuse
+    0.68 × 0.47 rectangles with centres on a 4 × 4 grid (x ∈ {-1.5, -0.5, 0.5, 1.5},
+    z ∈ {-0.5, -1.2, -1.9, -2.6}; rows at y = 0.45, 0.75, 1.05, 1.35), tilted 0°, 8°, ..., 89°, 90° from the horizontal
+    (`_FACING_TILTS`): the larger tilts go to the boards farther from the light's axis, so
+    every light corner is at least 40° above every board's tangent plane; each tilted normal
+    points towards the axis, turned sideways by up to 35° (`_FACING_TURNS`). Reflectance grey
+    0.5, warm (0.7, 0.5, 0.3) or cool (0.3, 0.45, 0.7) in turn. A diffuse floor (y = 0,
+    20 × 20, 0.4) and a back wall (z = -3.4, 0.4). Camera at (0, 1.7, 2.2) looking at
+    (0, 0.5, -1.5), horizontal fov 60°. 38 triangles (in-kernel intersection).
+    """
+    colours = (diffuse(0.5), diffuse((0.7, 0.5, 0.3)), diffuse((0.3, 0.45, 0.7)))
+    shapes = [
+        _rect("floor", diffuse(0.4), scale(10.0), rotate(_X, -90.0)),
+        _rect("backwall", diffuse(0.4), scale((10.0, 2.0, 1.0)), translate((0.0, 2.0, -3.4))),
+    ]
+    order = sorted(range(len(_FACING_CENTRES)), key=lambda i: (np.arctan2(
+        np.hypot(_FACING_CENTRES[i][0], _FACING_CENTRES[i][2]),
+        _FACING_LIGHT_Y - _FACING_CENTRES[i][1]), i))
+    for rank, i in enumerate(order):
+        x, y, z = _FACING_CENTRES[i]
+        tilt, azimuth = _FACING_TILTS[rank], np.degrees(np.arctan2(-x, -z)) + _FACING_TURNS[rank]
+        # rotate(x, -90) lays the board flat facing up; rotate(x, tilt) tips its normal to +z
+        shapes.append(_rect(f"board{rank:02d}_tilt{tilt:g}", two_sided(colours[rank % 3]),
+                            scale((0.34, 0.235, 1.0)), rotate(_X, tilt - 90.0),
+                            rotate(_Y, azimuth), translate((x, y, z))))
+    shapes.append(_rect("light", diffuse(0.0), scale((0.6, 0.6, 1.0)), rotate(_X, 90.0),
+                        translate((0.0, _FACING_LIGHT_Y, 0.0)),
+                        emitter=AreaEmitter((8.0, 7.6, 6.8))))
+    sensor = _sensor((0.0, 1.7, 2.2), (0.0, 0.5, -1.5), 60.0, width, height, spp)
+    return Scene("boards", sensor, tuple(shapes))
+
+
 # (tilt from the horizontal and azimuth of the tilted normal in degrees, centre (x, z)) of
 # each board: a 4 x 4 grid of pitch 0.9 under the light
-_BOARDS = (
+_HORIZON_BOARDS = (
     (0.0, 0.0, (-1.35, -1.35)), (89.0, 20.0, (-0.45, -1.35)),
     (45.0, 300.0, (0.45, -1.35)), (70.0, 250.0, (1.35, -1.35)),
     (15.0, 160.0, (-1.35, -0.45)), (80.0, 110.0, (-0.45, -0.45)),
@@ -244,8 +295,10 @@ _BOARDS = (
 )
 
 
-def boards(width: int = 256, height: int = 256, spp: int = 16) -> Scene:
-    """Diffuse boards of many orientations under one large rectangle light, almost unoccluded.
+def boards_horizon(width: int = 256, height: int = 256, spp: int = 16) -> Scene:
+    """Diffuse boards of many orientations under one large rectangle light, almost unoccluded,
+    most of them cutting the light with their tangent plane (the case where spherical +
+    parallel sampling no longer spans the diffuse integrand: see `boards`).
 
     Light: a 3.2 × 3.2 square (x, z ∈ [-1.6, 1.6]) at y = 1.6 facing down, radiance
     (3, 2.85, 2.55), 1 above the board centres: seen from them it spans 85°-113° along x.
@@ -253,7 +306,7 @@ def boards(width: int = 256, height: int = 256, spp: int = 16) -> Scene:
     pitch 0.9 (centres x, z ∈ {-1.35, -0.45, 0.45, 1.35}, all at y = 0.6), tilted 0°
     (parallel to the light), 8°, 15°, 22°, 30°, 35°, 40°, 45°, 55°, 60°, 70°, 80°, 84°,
     87°, 89° and 90° (perpendicular) from the horizontal, their normals turned to azimuths
-    all around (`_BOARDS`), reflectance grey 0.5, warm (0.7, 0.5, 0.3) or cool (0.3, 0.45,
+    all around (`_HORIZON_BOARDS`), reflectance grey 0.5, warm (0.7, 0.5, 0.3) or cool (0.3, 0.45,
     0.7) in turn. At one height they hardly shadow each other: a point on a board sees on
     average 98.7% of the light (at least 95%). A diffuse floor (y = 0, 20 × 20, 0.4) and a
     back wall just behind the light's edge (z = -2, 20 × 4, 0.4; perpendicular to the light).
@@ -266,7 +319,7 @@ def boards(width: int = 256, height: int = 256, spp: int = 16) -> Scene:
         _rect("floor", diffuse(0.4), scale(10.0), rotate(_X, -90.0)),
         _rect("backwall", diffuse(0.4), scale((10.0, 2.0, 1.0)), translate((0.0, 2.0, -2.0))),
     ]
-    for i, (tilt, azimuth, (x, z)) in enumerate(_BOARDS):
+    for i, (tilt, azimuth, (x, z)) in enumerate(_HORIZON_BOARDS):
         # rotate(x, -90) lays the board flat facing up; rotate(x, tilt) tips its normal to +z
         shapes.append(_rect(f"board{i:02d}_tilt{tilt:g}", two_sided(colours[i % 3]),
                             scale((0.34, 0.235, 1.0)), rotate(_X, tilt - 90.0),
@@ -274,7 +327,7 @@ def boards(width: int = 256, height: int = 256, spp: int = 16) -> Scene:
     shapes.append(_rect("light", diffuse(0.0), scale((1.6, 1.6, 1.0)), rotate(_X, 90.0),
                         translate((0.0, 1.6, 0.0)), emitter=AreaEmitter((3.0, 2.85, 2.55))))
     sensor = _sensor((0.0, 1.5, 2.6), (0.0, 0.33, 0.39), 60.0, width, height, spp)
-    return Scene("boards", sensor, tuple(shapes))
+    return Scene("boards-horizon", sensor, tuple(shapes))
 
 
 # ---------------------------------------------------------------------------------------
@@ -357,6 +410,7 @@ BUILTIN_SCENES: dict[str, Callable[..., Scene]] = {
     "tilted": tilted,
     "many-lights": many_lights,
     "boards": boards,
+    "boards-horizon": boards_horizon,
     "room": room,
 }
 
