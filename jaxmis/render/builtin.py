@@ -255,15 +255,13 @@ def boards(width: int = 256, height: int = 256, spp: int = 16) -> Scene:
     (`_FACING_TILTS`): the larger tilts go to the boards farther from the light's axis, so
     every light corner is at least 40° above every board's tangent plane; each tilted normal
     points towards the axis, turned sideways by up to 35° (`_FACING_TURNS`). Reflectance grey
-    0.5, warm (0.7, 0.5, 0.3) or cool (0.3, 0.45, 0.7) in turn. A diffuse floor (y = 0,
-    20 × 20, 0.4) and a back wall (z = -3.4, 0.4). Camera at (0, 1.7, 2.2) looking at
-    (0, 0.5, -1.5), horizontal fov 60°. 38 triangles (in-kernel intersection).
+    0.5, warm (0.7, 0.5, 0.3) or cool (0.3, 0.45, 0.7) in turn. Nothing else: a floor or a
+    wall would lie in the boards' shadows, and its penumbrae (occlusion, which no weighting of
+    these techniques spans) would dominate the image's error. Camera at (0, 1.7, 2.2) looking
+    at (0, 0.5, -1.5), horizontal fov 60°. 34 triangles (in-kernel intersection).
     """
     colours = (diffuse(0.5), diffuse((0.7, 0.5, 0.3)), diffuse((0.3, 0.45, 0.7)))
-    shapes = [
-        _rect("floor", diffuse(0.4), scale(10.0), rotate(_X, -90.0)),
-        _rect("backwall", diffuse(0.4), scale((10.0, 2.0, 1.0)), translate((0.0, 2.0, -3.4))),
-    ]
+    shapes = []
     order = sorted(range(len(_FACING_CENTRES)), key=lambda i: (np.arctan2(
         np.hypot(_FACING_CENTRES[i][0], _FACING_CENTRES[i][2]),
         _FACING_LIGHT_Y - _FACING_CENTRES[i][1]), i))
