@@ -87,9 +87,14 @@ def test_shapes_and_materials_valid(scene):
     assert len(table) == len(scene.shapes)
 
 
+#: fraction of camera rays and light rays that must hit something, for scenes that float in
+#: the void (anything behind them would lie in their shadows)
+COVERAGE = {"boards": 0.2}
+
+
 def test_camera_sees_geometry(scene):
     rt, owner, o, d, hits, shape = _camera_hits(scene)
-    assert np.mean(hits.prim >= 0) > 0.95
+    assert np.mean(hits.prim >= 0) > COVERAGE.get(scene.name, 0.95)
     # something other than a single shape fills the view, and some light is seen directly
     counts = np.bincount(shape[shape >= 0], minlength=len(scene.shapes))
     assert counts.max() < 0.8 * len(shape)
@@ -126,7 +131,8 @@ def test_lights_face_the_scene_and_are_free(scene):
             v = s.mesh.vertices
             p = v[0] + rng.random((512, 1)) * (v[1] - v[0]) + rng.random((512, 1)) * (v[3] - v[0])
             h = rt.closest_hit(rt.offset_origin(p, np.broadcast_to(n, p.shape), d), d)
-            assert np.mean(h.prim >= 0) > 0.9, f"{s.name} shines mostly into the void"
+            lit = COVERAGE.get(scene.name, 0.9)
+            assert np.mean(h.prim >= 0) > lit, f"{s.name} shines mostly into the void"
 
 
 def test_veach_lights_equal_power():

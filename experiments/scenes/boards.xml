@@ -4,7 +4,7 @@
     <integrator type="direct"/>
 
     <sensor type="perspective">
-        <float name="fov" value="60.0"/>
+        <float name="fov" value="50.0"/>
         <string name="fov_axis" value="x"/>
         <transform name="to_world">
             <matrix value="-1.0 0.0 0.0 0.0 0.0 0.9512228189487625 -0.30850469803743646 1.7 -0.0 -0.30850469803743646 -0.9512228189487625 2.2 0.0 0.0 0.0 1.0"/>

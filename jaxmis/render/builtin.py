@@ -258,7 +258,8 @@ def boards(width: int = 256, height: int = 256, spp: int = 16) -> Scene:
     0.5, warm (0.7, 0.5, 0.3) or cool (0.3, 0.45, 0.7) in turn. Nothing else: a floor or a
     wall would lie in the boards' shadows, and its penumbrae (occlusion, which no weighting of
     these techniques spans) would dominate the image's error. Camera at (0, 1.7, 2.2) looking
-    at (0, 0.5, -1.5), horizontal fov 60°. 34 triangles (in-kernel intersection).
+    at (0, 0.5, -1.5), horizontal fov 50°: the boards fill about 30% of the view, the light's
+    edge shows at the top. 34 triangles (in-kernel intersection).
     """
     colours = (diffuse(0.5), diffuse((0.7, 0.5, 0.3)), diffuse((0.3, 0.45, 0.7)))
     shapes = []
@@ -275,7 +276,7 @@ def boards(width: int = 256, height: int = 256, spp: int = 16) -> Scene:
     shapes.append(_rect("light", diffuse(0.0), scale((0.6, 0.6, 1.0)), rotate(_X, 90.0),
                         translate((0.0, _FACING_LIGHT_Y, 0.0)),
                         emitter=AreaEmitter((8.0, 7.6, 6.8))))
-    sensor = _sensor((0.0, 1.7, 2.2), (0.0, 0.5, -1.5), 60.0, width, height, spp)
+    sensor = _sensor((0.0, 1.7, 2.2), (0.0, 0.5, -1.5), 50.0, width, height, spp)
     return Scene("boards", sensor, tuple(shapes))
 
 
