@@ -13,8 +13,8 @@ primitive's parameters in JAX, so a pass is differentiable with respect to the s
 
 Technique densities follow the first-hit convention of pbrt and Mitsuba: a light technique's
 density at a direction is that of the light the direction reaches (for light samples: the
-sampled light; for BSDF samples: the emitter the ray hits), times its selection probability.
-Shading uses the geometric normal (flat shading).
+sampled light; for BSDF samples: the emitter the ray hits), times its selection probability
+(scene-wide, or the sample's pixel's under a trained selection). Shading uses the geometric normal (flat shading).
 """
 
 import dataclasses
@@ -35,7 +35,7 @@ from .vec import RGB, Vec3
 
 BSDF = "bsdf"
 TECHNIQUES = (BSDF,) + L.TECHNIQUES
-LIGHT_SELECTIONS = ("uniform", "power", "all")
+LIGHT_SELECTIONS = ("uniform", "power", "all", "trained")
 RANDOMS_PER_SLOT = 3
 #: light selection 'all' refuses to make more technique slots than this (the per-pixel
 #: systems of the optimal strategies grow with the square of the slots, their solves cubed)
@@ -114,7 +114,7 @@ class SceneArrays(NamedTuple):
     prim_light: Array  # [F + S] int, -1 for non-emitters
     materials: B.MaterialParams  # [M]
     lights: L.LightParams  # [L]
-    selection: Array  # [L] light-selection pmf
+    selection: Array  # [L] light-selection pmf, or [P, L] one per pixel (trained selection)
     group_pmf: Array  # [L] pmf of each light within its group (`TechniqueSet.groups`), by area
 
 
@@ -133,6 +133,7 @@ class Shading(NamedTuple):
     light_point: tuple[Vec3, ...]  # [S] sampled light points
     light_dist: tuple[Array, ...]  # [S]
     ok: tuple[Array, ...]  # [S] the sample exists (pdf > 0)
+    pixel: Array | None  # [K] the samples' pixels (for a per-pixel selection pmf)
 
 
 def _v3(a) -> Vec3:
@@ -193,9 +194,12 @@ def _emission(scene: SceneArrays, techniques, light, w: Vec3, y: Vec3, valid) ->
 
 
 def shade(scene: SceneArrays, techniques: TechniqueSet, origins: Vec3, dirs: Vec3,
-          prim, u) -> Shading:
+          prim, u, pixel=None) -> Shading:
     """Camera hits and one sampled direction per technique slot; `u` holds `3 S` arrays `[K]`
-    (`u[3 s + i]`: slot `s`'s `i`-th random number)."""
+    (`u[3 s + i]`: slot `s`'s `i`-th random number); `pixel` `[K]`: each sample's pixel
+    (needed when `scene.selection` is per pixel)."""
+    if scene.selection.ndim == 2 and pixel is None:
+        raise ValueError("shade: a per-pixel selection pmf needs the samples' pixels")
     valid, x, n = _surface(scene, prim, origins, dirs)
     w_cam = V.neg(dirs)
     emitter = jnp.where(valid, _prim_lookup(scene.prim_light, prim), -1)
@@ -217,7 +221,8 @@ def shade(scene: SceneArrays, techniques: TechniqueSet, origins: Vec3, dirs: Vec
             oks.append(valid & (pdf > 0))
             continue
         if bound is None:
-            idx, _, _ = L.select_light(scene.selection, u0)
+            idx = (L.select_light(scene.selection, u0)[0] if scene.selection.ndim == 1
+                   else L.select_light_rows(scene.selection[pixel], u0))
             # gathered parameters: sampling every light and selecting costs more here
             ls = L.sample(name, _gather_lights(scene, idx), x, n, u1, u2)
         else:
@@ -234,7 +239,7 @@ def shade(scene: SceneArrays, techniques: TechniqueSet, origins: Vec3, dirs: Vec
         dists.append(ls.dist)
         oks.append(valid & (ls.pdf > 0))
     return Shading(valid, x, n, wi, material_id, emitter, emission, tuple(directions),
-                   tuple(light), tuple(points), tuple(dists), tuple(oks))
+                   tuple(light), tuple(points), tuple(dists), tuple(oks), pixel)
 
 
 def rays_of(sh: Shading, techniques: TechniqueSet, eps: float):
@@ -319,7 +324,8 @@ def evaluate(scene: SceneArrays, techniques: TechniqueSet, sh: Shading, hit_prim
                     scene, techniques, light,
                     lambda params, name_j=name_j: L.pdf(name_j, params, sh.x, sh.n, w, y))
             if bound_j is None:
-                weight = scene.selection[at]
+                weight = (scene.selection[at] if scene.selection.ndim == 1
+                          else scene.selection[sh.pixel, at])
             else:
                 start, stop = techniques.groups[bound_j]
                 weight = jnp.where((light >= start) & (light < stop), scene.group_pmf[at], 0.0)

@@ -240,6 +240,13 @@ def select_light(pmf: Array, u: Array) -> tuple[Array, Array, Array]:
     return idx.astype(jnp.int32), prob, u2
 
 
+def select_light_rows(pmfs: Array, u: Array) -> Array:
+    """`select_light`'s index with one pmf per sample: `pmfs[k]` `[K, L]`, `u` `[K]`."""
+    cdf = jnp.cumsum(pmfs, -1)
+    below = jnp.sum(cdf[:, :-1] <= (u * cdf[:, -1])[:, None], -1)
+    return below.astype(jnp.int32)
+
+
 # ----------------------------------------------------------------------------------------
 # Geometry helpers
 # ----------------------------------------------------------------------------------------

@@ -96,11 +96,17 @@ class PassResult(NamedTuple):
     nonfinite: NonFinite
 
 
+def _sample_pixels(pixels, st: Static):
+    """The pixel of each of `_samples`' samples."""
+    shape = (st.devices, st.npasses, pixels.shape[0] // st.devices)
+    return jnp.broadcast_to(pixels.reshape(st.devices, 1, -1), shape).reshape(-1)
+
+
 def _samples(cam, seed, pass0, pixels, st: Static):
     """Camera rays and slot random numbers for `st.npasses` passes over `pixels`, ordered
     (device shard, pass, pixel): each device's shard holds all passes of its pixels."""
     shape = (st.devices, st.npasses, pixels.shape[0] // st.devices)
-    pixel = jnp.broadcast_to(pixels.reshape(st.devices, 1, -1), shape).reshape(-1)
+    pixel = _sample_pixels(pixels, st)
     pass_index = (pass0 + jnp.broadcast_to(jnp.arange(st.npasses, dtype=jnp.int32)[:, None],
                                            shape[1:])).reshape(1, -1)
     pass_index = jnp.broadcast_to(pass_index, (st.devices, pass_index.shape[1])).reshape(-1)
@@ -124,7 +130,7 @@ def _camera_hits(arrays: SceneArrays, cam, seed, pass0, pixels, *, st: Static):
 @functools.partial(jax.jit, static_argnames="st")
 def _shade(arrays: SceneArrays, cam, seed, pass0, pixels, prim, *, st: Static):
     o, d, u = _samples(cam, seed, pass0, pixels, st)
-    return shade(arrays, st.techniques, o, d, prim, u)
+    return shade(arrays, st.techniques, o, d, prim, u, _sample_pixels(pixels, st))
 
 
 @functools.partial(jax.jit, static_argnames="st")
@@ -163,7 +169,7 @@ def _shade_rays(arrays: SceneArrays, cam, seed, pass0, pixels, tri_prim, tri_t, 
     t = tri_t.astype(o.x.dtype)
     [(_, prim)] = closest_hits(None, arrays.centers, arrays.radii, [(o, d, t, tri_prim)],
                                num_triangles=arrays.faces.shape[0])
-    sh = shade(arrays, st.techniques, o, d, prim, u)
+    sh = shade(arrays, st.techniques, o, d, prim, u, _sample_pixels(pixels, st))
     rays = jax.lax.optimization_barrier(rays_of(sh, st.techniques, st.eps))
     ro, rd, rt = (jnp.stack([jnp.stack(r[i], -1) if i < 2 else r[i] for r in rays])
                   .astype(jnp.float32) for i in range(3))

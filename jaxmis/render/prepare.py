@@ -92,8 +92,8 @@ def prepare(scene: Scene, config, dtype=jnp.float32) -> PreparedScene:
     if "parallel" in techniques.names and spheres and any(s.emitter for s in spheres):
         raise ValueError("technique 'parallel' does not apply to sphere lights (it projects "
                          "polygonal lights only); use 'spherical' or 'area' for this scene")
-    selection = L.selection_pmf(table, "uniform" if config.light_selection == "all"
-                                else config.light_selection)
+    selection = L.selection_pmf(table, "power" if config.light_selection == "power"
+                                else "uniform")  # 'trained' trains with uniform selection
     mesh_v = merged.vertices if merged is not None else np.zeros((0, 3))
     mesh_f = merged.faces if merged is not None else np.zeros((0, 3), np.int32)
     arrays = SceneArrays(

@@ -25,6 +25,7 @@ from .. import io
 from .integrator import SceneArrays, evaluate, shade, stack_evaluation
 from .passes import Pipeline, pass_samples, trace_pass
 from .prepare import PreparedScene, prepare
+from .selection import check_trainable, train_selection
 from ..estimators import Power, Single, Strategy, make_strategy
 from ..solve import SolveStatus
 from .scene import Scene
@@ -41,7 +42,11 @@ class RenderConfig:
     `Optimal()`, `OptimalProgressive(update=4)`); a strategy name stands for that strategy
     with its default parameters. `spp=None` takes the scene's default; `time_budget`
     (seconds) renders passes until the budget is spent (equal-time comparisons; the final
-    solve counts inside the budget) instead."""
+    solve counts inside the budget) instead.
+
+    `light_selection='trained'` learns a selection pmf per tile of `selection_tile` ×
+    `selection_tile` pixels from `selection_training` discarded passes, mixed with the
+    uniform pmf by `selection_floor` (see `jaxmis.render.selection`)."""
 
     strategy: Strategy | str = Power()
     techniques: tuple[str, ...] = ("bsdf", "spherical")
@@ -55,6 +60,9 @@ class RenderConfig:
     threads: int | None = None
     intersect: str = "auto"  # 'kernel' (small scenes), 'embree' or 'auto' (by triangle count)
     max_nonfinite: float = 1e-3  # fraction of non-finite samples above which render() raises
+    selection_training: int = 8  # training passes of light selection 'trained'
+    selection_tile: int = 8  # side (pixels) of the tiles sharing a trained pmf; 1: per pixel
+    selection_floor: float = 0.1  # weight of the uniform pmf in a trained pmf, in (0, 1]
 
     def __post_init__(self):
         if isinstance(self.strategy, str):
@@ -67,14 +75,17 @@ class RenderResult(NamedTuple):
     stats: dict  # JSON-ready metadata: timings, spp, samples/s, non-finite samples
 
 
-def _check_memory(pixels: int, strategy: Strategy, counts, layers: bool, dtype) -> None:
-    """Refuse a film whose per-pixel buffers (strategy state, image, emission and, with
-    `layers`, the finalized layers) would not fit in `MEMORY_FRACTION` of the memory."""
+def _check_memory(pixels: int, strategy: Strategy, counts, layers: bool, dtype,
+                  selection_lights: int = 0) -> None:
+    """Refuse a film whose per-pixel buffers (strategy state, image, emission, a trained
+    selection pmf over `selection_lights` lights and, with `layers`, the finalized layers)
+    would not fit in `MEMORY_FRACTION` of the memory."""
     def size(tree):
         return sum(leaf.size * leaf.dtype.itemsize for leaf in jax.tree.leaves(tree))
 
     state = jax.eval_shape(lambda: strategy.init(counts, (1,), 3, dtype))
     per_pixel = size(state) + 4 * 3 + 8 * 3 + 4  # + image, emission, non-finite counts
+    per_pixel += (16 + jnp.dtype(dtype).itemsize) * selection_lights  # host, device
     if layers:
         per_pixel += size(jax.eval_shape(lambda s: strategy.finalize(counts, s).layers, state))
     need = pixels * per_pixel
@@ -92,6 +103,17 @@ def check_strategy(strategy: Strategy, technique_names) -> None:
     if isinstance(strategy, Single) and len(set(technique_names)) != 1:
         raise ValueError(f"strategy 'single' takes exactly one technique, got "
                          f"{sorted(set(technique_names))}")
+
+
+def check_selection_options(config: RenderConfig) -> None:
+    """Raise unless the trained-selection options are valid."""
+    n, tile, floor = config.selection_training, config.selection_tile, config.selection_floor
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"selection_training must be a positive integer, got {n!r}")
+    if isinstance(tile, bool) or not isinstance(tile, int) or tile < 1:
+        raise ValueError(f"selection_tile must be a positive integer, got {tile!r}")
+    if not 0 < floor <= 1:
+        raise ValueError(f"selection_floor must be in (0, 1], got {floor!r}")
 
 
 def _status_counts(status: np.ndarray) -> dict:
@@ -124,6 +146,7 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
         raise ValueError(f"time budget must be positive, got {config.time_budget}")
     if not 0 <= config.max_nonfinite <= 1:
         raise ValueError(f"max_nonfinite must be in [0, 1], got {config.max_nonfinite}")
+    check_selection_options(config)
     spp = config.spp if config.spp is not None else scene.sensor.spp
     strategy = config.strategy
     check_strategy(strategy, config.techniques)
@@ -137,8 +160,20 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
     cam = prepared.camera
     pixels_total = cam.num_pixels
     dtype = prepared.arrays.radii.dtype
-    _check_memory(pixels_total, strategy, counts, config.layers, dtype)
-    key = _checkpoint_key(scene, config, prepared)
+    trained = config.light_selection == "trained"
+    if trained:
+        check_trainable(prepared)
+    _check_memory(pixels_total, strategy, counts, config.layers, dtype,
+                  len(tech.light_kinds) if trained else 0)
+    arrays, training = prepared.arrays, None
+    if trained:  # a resumed render trains again: the pmf is reproducible from the seed
+        training = train_selection(prepared, passes=config.selection_training,
+                                   tile=config.selection_tile, floor=config.selection_floor,
+                                   seed=config.seed, chunk_pixels=config.tile_pixels,
+                                   threads=config.threads)
+        arrays = arrays._replace(selection=jnp.asarray(training.pmf, dtype))
+    training_seconds = training.stats["seconds"] if trained else 0.0
+    key = _checkpoint_key(scene, config, prepared, arrays)
     layout = _Layout.of(strategy, counts, dtype, pixels_total)
     hist = (jnp.zeros(len(prepared.material_names), jnp.int32),
             jnp.zeros(len(prepared.arrays.selection), jnp.int32))
@@ -150,7 +185,7 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
                              f"= {spp}")
     pipeline = Pipeline(prepared, config.seed, config.tile_pixels, devices=config.threads,
                         total_passes=(max(spp - start_passes, 1)
-                                      if config.time_budget is None else None))
+                                      if config.time_budget is None else None), arrays=arrays)
     tile, n_tiles = pipeline.tile, pipeline.n_tiles
     if loaded is None:
         acc = [pipeline.place(_zero_tile(strategy, counts, tile, dtype))
@@ -168,6 +203,8 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
                            _add((acc[0][1:], hist), _tile_increment(warm))))
     pipeline.timing = {k: 0.0 for k in pipeline.timing}
     compile_seconds = time.perf_counter() - compile_start
+    if trained:
+        compile_seconds += training.stats["compile_seconds"]
     s0 = time.perf_counter()
     jax.block_until_ready(strategy.finalize(counts, warm_state))
     finalize_seconds = (time.perf_counter() - s0) * n_tiles
@@ -192,7 +229,8 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
                         break
                     count = spp - passes
                 elif (passes >= least and passes % strategy.granule == 0
-                      and time.perf_counter() - start + finalize_seconds >= config.time_budget):
+                      and time.perf_counter() - start + training_seconds + finalize_seconds
+                      >= config.time_budget):
                     break
                 else:
                     count = pipeline.passes_per_call
@@ -231,7 +269,7 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
         images.append(np.asarray(est.value))
         layer_parts.append({k: np.asarray(v) for k, v in est.layers.items()})
     timing["strategy"] += time.perf_counter() - s0
-    wall = time.perf_counter() - start
+    wall = time.perf_counter() - start + training_seconds
     emission = np.concatenate([np.asarray(a[1], np.float64) for a in acc])[:pixels_total]
     nonfinite = np.concatenate([np.asarray(a[2]) for a in acc])[:pixels_total]
     image = np.concatenate(images)[:pixels_total] + emission / passes
@@ -264,6 +302,8 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
         "config": dataclasses.asdict(config) | {"strategy": {
             "name": strategy.name, **dataclasses.asdict(strategy)}},
     }
+    if trained:
+        stats["selection_training"] = training.stats
     if resume is not None:
         stats["resumed_from_spp"] = start_passes
     warnings = []
@@ -337,11 +377,12 @@ class _Layout(NamedTuple):
                 else np.asarray(tiles[0][i]) for i, p in enumerate(self.per_pixel)]
 
 
-def _checkpoint_key(scene: Scene, config: RenderConfig, prepared: PreparedScene) -> dict:
-    """What a resumed render must share with the checkpointed one (JSON-normalised)."""
+def _checkpoint_key(scene: Scene, config: RenderConfig, prepared: PreparedScene,
+                    arrays: SceneArrays) -> dict:
+    """What a resumed render must share with the checkpointed one (JSON-normalised);
+    `arrays`: the main passes' (with a trained selection pmf)."""
     digest = hashlib.sha256()
-    for leaf in jax.tree.leaves((prepared.arrays, prepared.camera.kernel_params(
-            prepared.arrays.radii.dtype))):
+    for leaf in jax.tree.leaves((arrays, prepared.camera.kernel_params(arrays.radii.dtype))):
         a = np.asarray(leaf)
         digest.update(f"{a.dtype}{a.shape}".encode())
         digest.update(np.ascontiguousarray(a).tobytes())
@@ -411,7 +452,7 @@ def fixed_intersection_estimate(prepared: PreparedScene, pixels, seed: int, pass
 
     def estimate(arrays: SceneArrays):
         o, d, u = pass_samples(prepared, arrays, pixels, seed, pass_index)
-        sh = shade(arrays, tech, o, d, jnp.asarray(prim), u)
+        sh = shade(arrays, tech, o, d, jnp.asarray(prim), u, pixels)
         ev = stack_evaluation(evaluate(arrays, tech, sh, jnp.asarray(hit_prim),
                                        jnp.asarray(visible), eps))
         state = strategy.add(counts, strategy.init(counts, (pixels.shape[0],), 3, o.x.dtype),
