@@ -64,6 +64,10 @@ STRATEGY_OPTIONS = {"beta": "--beta", "cutoff": "--cutoff", "ab": "--ab-heuristi
                     "update": "--update", "train": "--train-spp", "batch": "--fan-batch",
                     "ridge": "--ridge"}
 
+# trained-selection field -> its option
+SELECTION_OPTIONS = {"selection_training": "--selection-training",
+                     "selection_tile": "--selection-tile", "selection_floor": "--selection-floor"}
+
 
 def add_render_parser(subparsers) -> None:
     p = subparsers.add_parser("render", help="render a scene with an MIS strategy",
@@ -74,6 +78,14 @@ def add_render_parser(subparsers) -> None:
     p.add_argument("--techniques", type=_techniques, default=("bsdf", "spherical"),
                    help=f"comma-separated, of {', '.join(TECHNIQUES)} (default bsdf,spherical)")
     p.add_argument("--light-selection", default="uniform", choices=LIGHT_SELECTIONS)
+    # trained-selection options (None: RenderConfig's default)
+    p.add_argument("--selection-training", type=integer(1),
+                   help="trained selection: training passes, discarded (default 8)")
+    p.add_argument("--selection-tile", type=integer(1),
+                   help="trained selection: side in pixels of the tiles sharing a pmf "
+                   "(default 8; 1: per pixel)")
+    p.add_argument("--selection-floor", type=real(0, 1, low_open=True),
+                   help="trained selection: weight of the uniform pmf (default 0.1)")
     budget = p.add_mutually_exclusive_group()
     budget.add_argument("--spp", type=integer(1), help="passes (samples per pixel; default: "
                         "scene's)")
@@ -128,11 +140,16 @@ def _render(args) -> int:
     foreign = [STRATEGY_OPTIONS[k] for k in options if k not in strategy_options(args.strategy)]
     if foreign:
         raise ValueError(f"{', '.join(foreign)}: not an option of --strategy {args.strategy}")
+    selection = {k: getattr(args, k) for k in SELECTION_OPTIONS
+                 if getattr(args, k) is not None}
+    if selection and args.light_selection != "trained":
+        raise ValueError(f"{', '.join(SELECTION_OPTIONS[k] for k in selection)}: only with "
+                         "--light-selection trained")
     config = RenderConfig(
         strategy=make_strategy(args.strategy, **options), techniques=args.techniques,
         light_selection=args.light_selection, spp=args.spp, time_budget=args.time_budget,
         seed=args.seed, resolution=args.resolution, layers=args.layers,
-        max_nonfinite=args.max_nonfinite)
+        max_nonfinite=args.max_nonfinite, **selection)
     scene = load_any_scene(args.scene)
     result = render(scene, config, progress=not args.quiet, checkpoint=args.checkpoint,
                     checkpoint_seconds=args.checkpoint_every, resume=args.resume)
