@@ -14,7 +14,8 @@ primitive's parameters in JAX, so a pass is differentiable with respect to the s
 Technique densities follow the first-hit convention of pbrt and Mitsuba: a light technique's
 density at a direction is that of the light the direction reaches (for light samples: the
 sampled light; for BSDF samples: the emitter the ray hits), times its selection probability
-(scene-wide, or the sample's pixel's under a trained selection). Shading uses the geometric normal (flat shading).
+(scene-wide, or the sample's pixel's under a trained selection). Shading uses the geometric
+normal (flat shading).
 """
 
 import dataclasses
