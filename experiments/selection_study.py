@@ -63,18 +63,21 @@ def main():
         run(scene, REFERENCE, {"spp": args.ref_spp}, REFERENCE_SEED,
             args.out / "reference.exr", settings)
         bar.update()
-        walls = {}
-        for method, spec in METHODS.items():
-            bar.set_description(f"equal-spp {method}")
-            for seed in seeds:
+        # methods interleaved per seed, so that a burst of load elsewhere on the machine
+        # does not fall on one method's runs only
+        walls = []
+        for seed in seeds:
+            for method, spec in METHODS.items():
+                bar.set_description(f"equal-spp seed {seed} {method}")
                 stats = run(scene, spec, {"spp": args.spp}, seed,
                             args.out / "equal-spp" / method / f"seed{seed}.exr", settings)
-                walls.setdefault(method, []).append(stats["wall_seconds"])
+                if method == TIME_BASELINE:
+                    walls.append(stats["wall_seconds"])
                 bar.update()
-        budget = statistics.mean(walls[TIME_BASELINE])
-        for method, spec in METHODS.items():
-            bar.set_description(f"equal-time {method}")
-            for seed in seeds:
+        budget = statistics.mean(walls)
+        for seed in seeds:
+            for method, spec in METHODS.items():
+                bar.set_description(f"equal-time seed {seed} {method}")
                 run(scene, spec, {"time_budget": budget}, seed,
                     args.out / "equal-time" / method / f"seed{seed}.exr", settings)
                 bar.update()
