@@ -35,17 +35,23 @@ def runs(results: Path) -> list[dict]:
                          "strategy": stats["strategy"], "selection": stats["light_selection"],
                          "spp": stats["spp"], "seconds": stats["wall_seconds"],
                          "training_seconds": training.get("seconds", 0.0),
+                         "training": {k: training[k] for k in ("passes", "tile", "floor")
+                                      if k in training},
                          "relmse": relmse(read_exr(path)["RGB"], reference)})
     return rows
 
 
-def markdown(rows: list[dict], reference_spp: int) -> str:
+def markdown(rows: list[dict], reference: dict) -> str:
+    training = next((r["training"] for r in rows if r["training"]), None)
+    trained = ("" if training is None else
+               f"Trained selection: {training['passes']} discarded training passes (uniform "
+               f"selection), pmf per {training['tile']} × {training['tile']} pixel tile, floor "
+               f"{training['floor']:g}; its seconds include the training (in parentheses). ")
     out = ["# Light selection on many-lights", "",
-           f"relMSE = mean((x − ref)² / (ref² + {RELMSE_EPS})) against a {reference_spp}-spp "
-           "reference (power heuristic, power selection); mean ± standard error over the "
-           "seeds. Techniques bsdf + spherical. Trained selection: 8 discarded training "
-           "passes (uniform selection), pmf per 8 × 8 pixel tile, floor 0.1; its seconds "
-           "include the training (in parentheses). 'vs uniform': the same strategy's "
+           f"relMSE = mean((x − ref)² / (ref² + {RELMSE_EPS})) against a "
+           f"{reference['spp']}-spp reference ({reference['strategy']} strategy, "
+           f"{reference['light_selection']} selection); mean ± standard error over the seeds. "
+           f"Techniques bsdf + spherical. {trained}'vs uniform': the same strategy's "
            "uniform-selection relMSE over the method's.", ""]
     for budget in BUDGETS:
         sel = [r for r in rows if r["budget"] == budget]
@@ -79,7 +85,7 @@ def main():
         raise SystemExit(f"no results under {args.results}: run experiments/selection_study.py")
     rows = runs(args.results)
     reference = json.loads((args.results / "reference.exr.json").read_text())
-    text = markdown(rows, reference["spp"])
+    text = markdown(rows, reference)
     io.write_text(args.results / "report.md", text)
     io.write_json(args.results / "errors.json", rows)
     print(text)

@@ -5,14 +5,15 @@ each with uniform, power-proportional and trained light selection (`RenderConfig
 defaults: 8 discarded training passes, 8 x 8 pixel tiles, floor 0.1). Equal spp: `--spp`
 main passes (a trained render also spends its training passes). Equal time: every method
 gets the mean wall time of power-uniform at `--spp` (training included). Every method runs
-with `--seeds` seeds. Reference: power heuristic, power selection, `--ref-spp` passes,
-another seed.
+with `--seeds` seeds. Reference: power heuristic with trained selection (the lowest-variance
+unbiased method here, so the reference's own error stays far below the methods'),
+`--ref-spp` passes, another seed.
 
 Raw results only: `results/selection/reference.exr` and
 `results/selection/<budget>/<method>/seed<k>.exr`, each with a `.json` sidecar (config,
 seed, timings). `experiments/selection_report.py` makes the table from them.
 
-Usage: python experiments/selection_study.py [--spp 32] [--ref-spp 1024] [--seeds 4]
+Usage: python experiments/selection_study.py [--spp 64] [--ref-spp 4096] [--seeds 6]
        [--resolution 128x128] [--out results/selection]
 """
 
@@ -32,7 +33,7 @@ SELECTIONS = ("uniform", "power", "trained")
 METHODS = {f"{strategy}-{selection}": {"strategy": strategy, "light_selection": selection}
            for strategy in STRATEGIES for selection in SELECTIONS}
 TECHNIQUES = ("bsdf", "spherical")
-REFERENCE = {"strategy": "power", "light_selection": "power"}
+REFERENCE = {"strategy": "power", "light_selection": "trained"}
 TIME_BASELINE = "power-uniform"
 REFERENCE_SEED = 1000
 
@@ -48,9 +49,9 @@ def run(scene, method: dict, budget: dict, seed: int, path: Path, settings: dict
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--spp", type=int, default=32)
-    parser.add_argument("--ref-spp", type=int, default=1024)
-    parser.add_argument("--seeds", type=int, default=4)
+    parser.add_argument("--spp", type=int, default=64)
+    parser.add_argument("--ref-spp", type=int, default=4096)
+    parser.add_argument("--seeds", type=int, default=6)
     parser.add_argument("--resolution", default="128x128")
     parser.add_argument("--out", type=Path, default=Path("results/selection"))
     args = parser.parse_args()
