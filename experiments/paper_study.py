@@ -62,7 +62,7 @@ SCENE_FILES = ROOT / "tests" / "scenes"
 REFERENCE_CHUNKS = 4
 VARIANTS = {"full": {}, "fixed-camera": {"camera_jitter": False},
             "unoccluded": {"camera_jitter": False, "visibility": False}}
-DECOMPOSED = ("boards", "room", "tilted")
+DECOMPOSED = ("boards", "boards-horizon", "room", "tilted")
 DECOMPOSITION_SETS = ("spherical,parallel", "area,spherical")
 DECOMPOSITION_METHODS = ("power", "balance", "optimal", "single")
 POLYGON_SETS = ("spherical,parallel", "area,spherical", "bsdf,spherical,parallel")
@@ -197,7 +197,7 @@ class Mitsuba:
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenes", nargs="+",
-                        default=["boards", "room", "tilted", "veach", "box_area_v3",
+                        default=["boards", "boards-horizon", "room", "tilted", "veach", "box_area_v3",
                                  "meshlight_v05", "spheres_v05", "veach_v05"])
     parser.add_argument("--spp", type=int, default=64)
     parser.add_argument("--seeds", type=int, default=4)
