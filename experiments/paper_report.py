@@ -207,11 +207,11 @@ def mitsuba_table(data: dict) -> list[str]:
     return lines
 
 
-def alpha_layers(channels: dict) -> dict:
-    """The alpha layers of an EXR (channels `alpha.<technique>.<R|G|B>`), channel-averaged."""
-    names = sorted({k.split(".")[1] for k in channels if k.startswith("alpha.")})
-    return {f"alpha {t}": np.mean([channels[f"alpha.{t}.{c}"] for c in "RGB"], 0)
-            for t in names}
+def technique_layers(channels: dict) -> dict:
+    """The per-technique layers of an EXR (`alpha.<technique>` of the optimal strategies,
+    `weight.<technique>` of the heuristics), channel-averaged."""
+    return {k.replace(".", " "): v.mean(-1) if v.ndim == 3 else v
+            for k, v in sorted(channels.items()) if k.startswith(("alpha.", "weight."))}
 
 
 def flipbook(results: Path, name: str, scene: dict) -> Path:
@@ -225,7 +225,7 @@ def flipbook(results: Path, name: str, scene: dict) -> Path:
             continue
         image, channels = image_of(r["first"])
         views[f"{SHORT.get(techniques, techniques)} {method}"] = {
-            "image": image, "layers": alpha_layers(channels),
+            "image": image, "layers": technique_layers(channels),
             "caption": f"equal time, relMSE {fmt(r['relmse'])} over {r['seeds']} seeds"}
     ref = scene["references"]["full"].image
     h, w = ref.shape[:2]

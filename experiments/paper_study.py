@@ -197,8 +197,8 @@ class Mitsuba:
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenes", nargs="+",
-                        default=["boards", "boards-horizon", "room", "tilted", "veach", "box_area_v3",
-                                 "meshlight_v05", "spheres_v05", "veach_v05"])
+                        default=["boards", "boards-horizon", "room", "tilted", "veach",
+                                 "box_area_v3", "meshlight_v05", "spheres_v05", "veach_v05"])
     parser.add_argument("--spp", type=int, default=64)
     parser.add_argument("--seeds", type=int, default=4)
     parser.add_argument("--resolution", default="128x96")
