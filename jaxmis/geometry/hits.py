@@ -17,6 +17,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
+from .._fusion import materialize
 from ._vec import cross, dot, split, sub, unit
 from .sphere import ray_sphere
 
@@ -141,4 +142,4 @@ def surface_hit(
         t, u, v = jnp.where(tri, t, t2), jnp.where(tri, u, u2), jnp.where(tri, v, v2)
         n = tuple(jnp.where(tri, a, b) for a, b in zip(n, n2))
         valid = jnp.where(tri, valid, valid2)
-    return _assemble(o, d, t, n, u, v, valid)
+    return _assemble(o, d, *materialize((t, n, u, v, valid)))

@@ -42,6 +42,7 @@ import numpy as np
 from jax import Array
 from jax.scipy.special import erf, erfinv
 
+from .._fusion import materialize
 from . import vec as V
 from .vec import RGB, Vec3
 
@@ -224,12 +225,13 @@ def _sample_visible_11(dist: int, cos_theta_i: Array, ux: Array, uy: Array):
         uy = jnp.clip(uy, 1e-6, 1.0 - 1e-6)
         x = maxval - (maxval + 1.0) * erf(jnp.sqrt(-jnp.log(ux)))
         ux = ux * (1.0 + maxval + _INV_SQRT_PI * tan_i * jnp.exp(-cot_i * cot_i))
+        tan_i, ux = materialize((tan_i, ux))
         for _ in range(3):
             slope = erfinv(x)
             value = 1.0 + x + _INV_SQRT_PI * tan_i * jnp.exp(-slope * slope) - ux
             deriv = 1.0 - slope * tan_i
-            x = x - V.safe_div(value, deriv)
-        return erfinv(x), erfinv(2.0 * uy - 1.0)
+            x = materialize(x - V.safe_div(value, deriv))
+        return materialize((erfinv(x), erfinv(2.0 * uy - 1.0)))
     px, py = square_to_uniform_disk_concentric(ux, uy)
     s = 0.5 * (1.0 + cos_theta_i)
     py = V.safe_sqrt(1.0 - px * px) * (1.0 - s) + py * s
@@ -580,8 +582,8 @@ def eval_pdf(p: MaterialParams, wi: Vec3, wo: Vec3, *, want_value: bool = True,
     micro = CONDUCTOR in kinds or PLASTIC in kinds
     if micro:
         h, D, g1i, g1o, g1i_pdf = _microfacet_terms(p, wi, wo)
-        wih = V.dot(wi, h)
-        woh = V.dot(wo, h)
+        wih, woh, D, g1i, g1o, g1i_pdf = materialize(
+            (V.dot(wi, h), V.dot(wo, h), D, g1i, g1o, g1i_pdf))
         # visible-normal pdf (with the exact G1: the sampler's normaliser), or the
         # full-distribution one
         pdf_vis = D * g1i_pdf * inv4ci
@@ -613,8 +615,8 @@ def eval_pdf(p: MaterialParams, wi: Vec3, wo: Vec3, *, want_value: bool = True,
             Fd, _, _ = fresnel_dielectric(wih, p.ior)
             spec = jnp.where(active, Fd * spec_base, 0.0)
             inv_eta2 = 1.0 / (p.ior * p.ior)
-            dscale = jnp.where(active, cos_pdf * inv_eta2 * t_i * t_o
-                               / (1.0 - p.internal_refl), 0.0)
+            spec, dscale = materialize((spec, jnp.where(
+                active, cos_pdf * inv_eta2 * t_i * t_o / (1.0 - p.internal_refl), 0.0)))
             pval = V.rgb_add(V.rgb_scale(p.specular, spec), V.rgb_scale(p.reflectance, dscale))
             value = V.select(sel, pval, value)
         ps = _prob_specular(p, t_i)
@@ -657,12 +659,12 @@ def sample(p: MaterialParams, wi: Vec3, u1: Array, u2: tuple[Array, Array]) -> t
                 out = m if out is None else V.select(p.sample_visible == vis, m, out)
             return out
 
-        m = _by_dist(p, m_for)
+        m = materialize(_by_dist(p, m_for))
         wo_spec = reflect(wi_f, m)
         use_spec = p.kind == CONDUCTOR
         if PLASTIC in kinds:
             t_i = _lerp_gather(p.trans_table, p.trans_offset, jnp.clip(wi_f.z, 0.0, 1.0))
             use_spec = use_spec | ((p.kind == PLASTIC) & (u1 < _prob_specular(p, t_i)))
         wo = V.select(use_spec, wo_spec, wo_diff)
-    wo = Vec3(wo.x, wo.y, wo.z * s)
+    wo = materialize(Vec3(wo.x, wo.y, wo.z * s))
     return wo, pdf(p, wi, wo)

@@ -52,6 +52,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
+from .._fusion import materialize
 from . import vec as V
 from .frame import frame_from_normal, to_world
 from .vec import RGB, Vec3
@@ -257,7 +258,7 @@ def light_normal(lp: LightParams, y: Vec3) -> Vec3:
 def emitted(lp: LightParams, w: Vec3, y: Vec3) -> RGB:
     """Radiance arriving at `x` from the light point `y` along `w` (direction `x → y`):
     the light's radiance on its emitting side, 0 from the back."""
-    front = V.dot(w, light_normal(lp, y)) < 0
+    front = materialize(V.dot(w, light_normal(lp, y)) < 0)
     zero = jnp.zeros_like(front, dtype=lp.radiance.r.dtype)
     return V.select(front, lp.radiance, RGB(zero, zero, zero))
 

@@ -9,6 +9,8 @@ XLA fuses into the kernels; `jax.random` per pixel costs several times more on t
 import jax.numpy as jnp
 import numpy as np
 
+from .._fusion import materialize
+
 _GOLDEN = 0x9E3779B9
 
 
@@ -37,5 +39,6 @@ def uniforms(seed, pass_index, pixel, dims: int, dtype) -> tuple:
                                                      + jnp.uint32(_GOLDEN)))
     key = _mix(key + jnp.asarray(pixel, jnp.uint32) * jnp.uint32(0x85EBCA6B))
     scale = jnp.asarray(2.0**-24, dtype)
-    return tuple((_mix(key + jnp.uint32((d + 1) * _GOLDEN & 0xFFFFFFFF)) >> 8).astype(dtype)
-                 * scale for d in range(dims))
+    return materialize(tuple(
+        (_mix(key + jnp.uint32((d + 1) * _GOLDEN & 0xFFFFFFFF)) >> 8).astype(dtype) * scale
+        for d in range(dims)))
