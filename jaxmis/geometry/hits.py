@@ -125,7 +125,12 @@ def surface_hit(
 ) -> SurfaceHit:
     """Recompute hits given global primitive ids (triangles first, then spheres; -1 = miss)."""
     o, d = split(origins), split(dirs)
-    prim = jnp.asarray(prim)
+    parts = materialize(_surface_parts, vertices, faces, centers, radii, jnp.asarray(prim), o, d)
+    return _assemble(o, d, *parts)
+
+
+def _surface_parts(vertices, faces, centers, radii, prim, o, d):
+    """`(t, n, u, v, valid)` of the hits on primitives `prim`."""
     nf, ns = jnp.shape(faces)[0], jnp.shape(radii)[0]
     parts = []
     if nf:
@@ -134,7 +139,7 @@ def surface_hit(
         parts.append(_sphere_parts(centers, radii, jnp.where(prim >= nf, prim - nf, -1), o, d))
     if not parts:
         zero = jnp.zeros(prim.shape, o[0].dtype)
-        return _assemble(o, d, zero, (zero,) * 3, zero, zero, jnp.zeros(prim.shape, bool))
+        return zero, (zero,) * 3, zero, zero, jnp.zeros(prim.shape, bool)
     t, n, u, v, valid = parts[0]
     if len(parts) == 2:
         t2, n2, u2, v2, valid2 = parts[1]
@@ -142,4 +147,4 @@ def surface_hit(
         t, u, v = jnp.where(tri, t, t2), jnp.where(tri, u, u2), jnp.where(tri, v, v2)
         n = tuple(jnp.where(tri, a, b) for a, b in zip(n, n2))
         valid = jnp.where(tri, valid, valid2)
-    return _assemble(o, d, *materialize((t, n, u, v, valid)))
+    return t, n, u, v, valid

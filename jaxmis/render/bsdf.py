@@ -75,7 +75,8 @@ def square_to_uniform_disk_concentric(ux: Array, uy: Array) -> tuple[Array, Arra
     rp = jnp.where(q13, r1, r2)
     phi = 0.25 * jnp.pi * V.safe_div(rp, r)
     phi = jnp.where(q13, 0.5 * jnp.pi - phi, phi)
-    return r * jnp.cos(phi), r * jnp.sin(phi)
+    sin_phi, cos_phi = V.sincos(phi)
+    return r * cos_phi, r * sin_phi
 
 
 def square_to_cosine_hemisphere(ux: Array, uy: Array) -> Vec3:
@@ -225,13 +226,15 @@ def _sample_visible_11(dist: int, cos_theta_i: Array, ux: Array, uy: Array):
         uy = jnp.clip(uy, 1e-6, 1.0 - 1e-6)
         x = maxval - (maxval + 1.0) * erf(jnp.sqrt(-jnp.log(ux)))
         ux = ux * (1.0 + maxval + _INV_SQRT_PI * tan_i * jnp.exp(-cot_i * cot_i))
-        tan_i, ux = materialize((tan_i, ux))
-        for _ in range(3):
+
+        def newton(x, tan_i, ux):
             slope = erfinv(x)
             value = 1.0 + x + _INV_SQRT_PI * tan_i * jnp.exp(-slope * slope) - ux
-            deriv = 1.0 - slope * tan_i
-            x = materialize(x - V.safe_div(value, deriv))
-        return materialize((erfinv(x), erfinv(2.0 * uy - 1.0)))
+            return x - V.safe_div(value, 1.0 - slope * tan_i)
+
+        for _ in range(3):
+            x = materialize(newton, x, tan_i, ux)
+        return materialize(lambda x, uy: (erfinv(x), erfinv(2.0 * uy - 1.0)), x, uy)
     px, py = square_to_uniform_disk_concentric(ux, uy)
     s = 0.5 * (1.0 + cos_theta_i)
     py = V.safe_sqrt(1.0 - px * px) * (1.0 - s) + py * s
@@ -263,9 +266,8 @@ def sample_full_normal(dist: int, au: Array, av: Array, ux: Array, uy: Array) ->
     Mitsuba's `atan(av/au · tan 2πu)` with its quadrant fix and reduces to `2πu` when
     isotropic.
     """
-    phi = 2.0 * jnp.pi * uy
-    (cos_phi, sin_phi, _), _ = V.safe_normalize(
-        Vec3(au * jnp.cos(phi), av * jnp.sin(phi), 0.0 * au))
+    sin_2pu, cos_2pu = V.sincos(2.0 * jnp.pi * uy)
+    (cos_phi, sin_phi, _), _ = V.safe_normalize(Vec3(au * cos_2pu, av * sin_2pu, 0.0 * au))
     alpha_2 = 1.0 / ((cos_phi / au) ** 2 + (sin_phi / av) ** 2)
     one_m = jnp.maximum(1.0 - ux, jnp.finfo(jnp.result_type(ux)).tiny)
     if dist == BECKMANN:
@@ -559,7 +561,7 @@ def _microfacet_terms(p: MaterialParams, wi: Vec3, wo: Vec3):
         return D, g1i, g1o, g1i_pdf
 
     D, g1i, g1o, g1i_pdf = _by_dist(p, terms)
-    return h, D, g1i, g1o, g1i_pdf
+    return h, V.dot(wi, h), V.dot(wo, h), D, g1i, g1o, g1i_pdf
 
 
 def _prob_specular(p: MaterialParams, t_i: Array) -> Array:
@@ -581,9 +583,7 @@ def eval_pdf(p: MaterialParams, wi: Vec3, wo: Vec3, *, want_value: bool = True,
     kinds = p.kinds
     micro = CONDUCTOR in kinds or PLASTIC in kinds
     if micro:
-        h, D, g1i, g1o, g1i_pdf = _microfacet_terms(p, wi, wo)
-        wih, woh, D, g1i, g1o, g1i_pdf = materialize(
-            (V.dot(wi, h), V.dot(wo, h), D, g1i, g1o, g1i_pdf))
+        h, wih, woh, D, g1i, g1o, g1i_pdf = materialize(_microfacet_terms, p, wi, wo)
         # visible-normal pdf (with the exact G1: the sampler's normaliser), or the
         # full-distribution one
         pdf_vis = D * g1i_pdf * inv4ci
@@ -612,11 +612,14 @@ def eval_pdf(p: MaterialParams, wi: Vec3, wo: Vec3, *, want_value: bool = True,
         t_i = _lerp_gather(p.trans_table, p.trans_offset, jnp.where(active, cos_i, 0.0))
         if want_value:
             t_o = _lerp_gather(p.trans_table, p.trans_offset, jnp.where(active, cos_o, 0.0))
-            Fd, _, _ = fresnel_dielectric(wih, p.ior)
-            spec = jnp.where(active, Fd * spec_base, 0.0)
-            inv_eta2 = 1.0 / (p.ior * p.ior)
-            spec, dscale = materialize((spec, jnp.where(
-                active, cos_pdf * inv_eta2 * t_i * t_o / (1.0 - p.internal_refl), 0.0)))
+
+            def coat(wih, spec_base, t_i, t_o):  # specular and diffuse scale, all channels
+                Fd, _, _ = fresnel_dielectric(wih, p.ior)
+                inv_eta2 = 1.0 / (p.ior * p.ior)
+                return (jnp.where(active, Fd * spec_base, 0.0), jnp.where(
+                    active, cos_pdf * inv_eta2 * t_i * t_o / (1.0 - p.internal_refl), 0.0))
+
+            spec, dscale = materialize(coat, wih, spec_base, t_i, t_o)
             pval = V.rgb_add(V.rgb_scale(p.specular, spec), V.rgb_scale(p.reflectance, dscale))
             value = V.select(sel, pval, value)
         ps = _prob_specular(p, t_i)
@@ -643,28 +646,34 @@ def sample(p: MaterialParams, wi: Vec3, u1: Array, u2: tuple[Array, Array]) -> t
     lobe with probability `prob_specular(t_i)` (Mitsuba's rule) chosen by `u1`, else the
     diffuse lobe.
     """
-    ux, uy = u2
+    wo = materialize(_sample_direction, p, wi, u1, *u2)
+    return wo, pdf(p, wi, wo)
+
+
+def _sample_direction(p: MaterialParams, wi: Vec3, u1: Array, ux: Array, uy: Array) -> Vec3:
     wi_f, _, s = _flip(p, wi, None)
     wo_diff = square_to_cosine_hemisphere(ux, uy)
     kinds = p.kinds
     wo = wo_diff
     if CONDUCTOR in kinds or PLASTIC in kinds:
-        def m_for(d):
-            out = None
-            for vis in p.visible_modes:
-                if vis:
-                    m = sample_visible_normal(d, p.alpha_u, p.alpha_v, wi_f, ux, uy)
-                else:
-                    m = sample_full_normal(d, p.alpha_u, p.alpha_v, ux, uy)
-                out = m if out is None else V.select(p.sample_visible == vis, m, out)
-            return out
+        def normal(wi_f, ux, uy):  # of every distribution and sampling mode present
+            def m_for(d):
+                out = None
+                for vis in p.visible_modes:
+                    if vis:
+                        m = sample_visible_normal(d, p.alpha_u, p.alpha_v, wi_f, ux, uy)
+                    else:
+                        m = sample_full_normal(d, p.alpha_u, p.alpha_v, ux, uy)
+                    out = m if out is None else V.select(p.sample_visible == vis, m, out)
+                return out
 
-        m = materialize(_by_dist(p, m_for))
+            return _by_dist(p, m_for)
+
+        m = materialize(normal, wi_f, ux, uy)
         wo_spec = reflect(wi_f, m)
         use_spec = p.kind == CONDUCTOR
         if PLASTIC in kinds:
             t_i = _lerp_gather(p.trans_table, p.trans_offset, jnp.clip(wi_f.z, 0.0, 1.0))
             use_spec = use_spec | ((p.kind == PLASTIC) & (u1 < _prob_specular(p, t_i)))
         wo = V.select(use_spec, wo_spec, wo_diff)
-    wo = materialize(Vec3(wo.x, wo.y, wo.z * s))
-    return wo, pdf(p, wi, wo)
+    return Vec3(wo.x, wo.y, wo.z * s)

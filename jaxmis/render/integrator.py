@@ -197,15 +197,17 @@ def shade(scene: SceneArrays, techniques: TechniqueSet, origins: Vec3, dirs: Vec
           prim, u) -> Shading:
     """Camera hits and one sampled direction per technique slot; `u` holds `3 S` arrays `[K]`
     (`u[3 s + i]`: slot `s`'s `i`-th random number)."""
-    origins, dirs, u = materialize((origins, dirs, u))
-    valid, x, n = materialize(_surface(scene, prim, origins, dirs))
+    valid, x, n = materialize(_surface, scene, prim, origins, dirs)
     w_cam = V.neg(dirs)
     emitter = jnp.where(valid, _prim_lookup(scene.prim_light, prim), -1)
     emission = _emission(scene, techniques, emitter, dirs, x, valid)
-    frame = frame_from_normal(n)
-    wi = to_local(frame, w_cam)
     material_id = _prim_lookup(scene.prim_material, prim).clip(0)
-    frame, wi, material = materialize((frame, wi, _gather_materials(scene, material_id)))
+
+    def local(n, material_id):  # the frame, the camera direction in it, the material
+        frame = frame_from_normal(n)
+        return frame, to_local(frame, w_cam), _gather_materials(scene, material_id)
+
+    frame, wi, material = materialize(local, n, material_id)
     zero = jnp.zeros_like(x.x)
     directions, light, points, dists, oks = [], [], [], [], []
     for s, (name, bound) in enumerate(zip(techniques.names, techniques.lights)):
@@ -317,9 +319,9 @@ def evaluate(scene: SceneArrays, techniques: TechniqueSet, sh: Shading, hit_prim
                 row.append(jnp.where(keep, p_bsdf, 0.0))
                 continue
             if name_j not in densities:
-                densities[name_j] = materialize(_for_light(
+                densities[name_j] = materialize(lambda light, w, y, name_j=name_j: _for_light(
                     scene, techniques, light,
-                    lambda params, name_j=name_j: L.pdf(name_j, params, sh.x, sh.n, w, y)))
+                    lambda params: L.pdf(name_j, params, sh.x, sh.n, w, y)), light, w, y)
             if bound_j is None:
                 weight = scene.selection[at]
             else:

@@ -258,7 +258,7 @@ def light_normal(lp: LightParams, y: Vec3) -> Vec3:
 def emitted(lp: LightParams, w: Vec3, y: Vec3) -> RGB:
     """Radiance arriving at `x` from the light point `y` along `w` (direction `x → y`):
     the light's radiance on its emitting side, 0 from the back."""
-    front = materialize(V.dot(w, light_normal(lp, y)) < 0)
+    front = materialize(lambda lp, w, y: V.dot(w, light_normal(lp, y)) < 0, lp, w, y)
     zero = jnp.zeros_like(front, dtype=lp.radiance.r.dtype)
     return V.select(front, lp.radiance, RGB(zero, zero, zero))
 
@@ -340,8 +340,8 @@ def _area_point(lp: LightParams, u1, u2):
     if SPHERE in kinds:
         z = 1.0 - 2.0 * u1
         r = V.safe_sqrt(1.0 - z * z)
-        phi = 2.0 * jnp.pi * u2
-        ys = V.madd(lp.p0, Vec3(r * jnp.cos(phi), r * jnp.sin(phi), z), lp.radius)
+        sin_phi, cos_phi = V.sincos(2.0 * jnp.pi * u2)
+        ys = V.madd(lp.p0, Vec3(r * cos_phi, r * sin_phi, z), lp.radius)
         out = ys if out is None else V.select(lp.kind == SPHERE, ys, out)
     return out
 
@@ -431,7 +431,8 @@ def _rect_spherical(lp: LightParams, x: Vec3, u1, u2):
     q = _rect_setup(lp, x)
     z0, x0, x1, y0, y1, b0, b1 = (q[s] for s in ("z0", "x0", "x1", "y0", "y1", "b0", "b1"))
     au = u1 * q["S"] + q["k"]
-    fu = V.safe_div(jnp.cos(au) * b0 - b1, jnp.sin(au))
+    sin_au, cos_au = V.sincos(au)
+    fu = V.safe_div(cos_au * b0 - b1, sin_au)
     cu = jnp.where(fu > 0, 1.0, -1.0) / jnp.sqrt(jnp.maximum(fu * fu + b0 * b0, 1e-30))
     cu = jnp.clip(cu, -1.0, 1.0)
     xu = -V.safe_div(cu * z0, V.safe_sqrt(1.0 - cu * cu))
@@ -472,8 +473,8 @@ def _tri_spherical(lp: LightParams, x: Vec3, u1, u2):
     # angle at A between the arcs AB and AC: atan2(|(AxB)x(AxC)|, (AxB).(AxC))
     cos_c = V.dot(A, B)
     alpha = V.atan2(jnp.abs(V.dot(A, V.cross(B, C))), V.dot(B, C) - cos_c * V.dot(A, C))
-    s, t = jnp.sin(u1 * omega - alpha), jnp.cos(u1 * omega - alpha)
-    sa, ca = jnp.sin(alpha), jnp.cos(alpha)
+    s, t = V.sincos(u1 * omega - alpha)
+    sa, ca = V.sincos(alpha)
     uu = t - ca
     vv = s + sa * cos_c
     qq = jnp.clip(V.safe_div((vv * t - uu * s) * ca - vv, (vv * s + uu * t) * sa), -1.0, 1.0)
@@ -511,9 +512,9 @@ def _sphere_spherical(lp: LightParams, x: Vec3, u1, u2):
     a = u1 * omc  # 1 - cos(theta)
     cos_t = 1.0 - a
     sin_t = V.safe_sqrt(a * (2.0 - a))
-    phi = 2.0 * jnp.pi * u2
+    sin_phi, cos_phi = V.sincos(2.0 * jnp.pi * u2)
     fr = frame_from_normal(V.normalize(dc))
-    w = to_world(fr, Vec3(sin_t * jnp.cos(phi), sin_t * jnp.sin(phi), cos_t))
+    w = to_world(fr, Vec3(sin_t * cos_phi, sin_t * sin_phi, cos_t))
     b = V.dot(dc, w)
     disc = lp.radius ** 2 - V.squared_norm(V.madd(dc, w, -b))
     t = b - V.safe_sqrt(disc)
@@ -706,7 +707,7 @@ def sample(technique: str, lp: LightParams, x: Vec3, n: Vec3, u1: Array, u2: Arr
         fn = _SAMPLERS[technique]
     except KeyError:
         raise ValueError(f"unknown light technique {technique!r}; expected {TECHNIQUES}") from None
-    return fn(lp, x, n, u1, u2, **kw)
+    return materialize(lambda *a: fn(*a, **kw), lp, x, n, u1, u2)
 
 
 def pdf(technique: str, lp: LightParams, x: Vec3, n: Vec3, w: Vec3, y: Vec3, **kw) -> Array:

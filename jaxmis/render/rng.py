@@ -39,6 +39,6 @@ def uniforms(seed, pass_index, pixel, dims: int, dtype) -> tuple:
                                                      + jnp.uint32(_GOLDEN)))
     key = _mix(key + jnp.asarray(pixel, jnp.uint32) * jnp.uint32(0x85EBCA6B))
     scale = jnp.asarray(2.0**-24, dtype)
-    return materialize(tuple(
+    return materialize(lambda key: tuple(
         (_mix(key + jnp.uint32((d + 1) * _GOLDEN & 0xFFFFFFFF)) >> 8).astype(dtype) * scale
-        for d in range(dims)))
+        for d in range(dims)), key)

@@ -18,6 +18,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
+from .._fusion import materialize
+
 
 class Vec3(NamedTuple):
     """A batch of 3-vectors stored as three component arrays."""
@@ -144,6 +146,12 @@ def rgb_add(a: RGB, b: RGB) -> RGB:
 def luminance(c: RGB) -> Array:
     """Rec. 709 luminance (Mitsuba's `luminance` for RGB)."""
     return 0.2126 * c.r + 0.7152 * c.g + 0.0722 * c.b
+
+
+def sincos(a: Array) -> tuple[Array, Array]:
+    """`(sin a, cos a)`, computed once however many consumers read them (XLA's CPU sine and
+    cosine cost about 40 adds each; see `materialize`)."""
+    return materialize(lambda a: (jnp.sin(a), jnp.cos(a)), a)
 
 
 # ----------------------------------------------------------------------------------------
