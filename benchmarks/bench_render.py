@@ -163,8 +163,8 @@ def budget(name, width=256, height=256, passes=4) -> dict:
             evs, ems, _ = stage("stack (finish)", pipe._finish, parts, sh)
             return evs[0]
 
-        states = [strategy.init(counts, (pipe.tile,), 3, jnp.float32)
-                  for _ in range(pipe.n_tiles)]
+        states = [pipe.place(strategy.init(counts, (pipe.tile,), 3, jnp.float32))
+                  for _ in range(pipe.n_tiles)]  # placed as render does: one compiled add
         for tile in range(pipe.n_tiles):  # compile
             ev = one_pass(0, tile)
             jax.block_until_ready(strategy.add(counts, states[tile], ev.pdfs, ev.f))
