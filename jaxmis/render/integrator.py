@@ -26,6 +26,7 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
+from .._fusion import materialize
 from ..geometry import surface_hit
 from ..weights import isolate_zero_samples
 from . import bsdf as B
@@ -201,14 +202,17 @@ def shade(scene: SceneArrays, techniques: TechniqueSet, origins: Vec3, dirs: Vec
     (needed when `scene.selection` is per pixel)."""
     if scene.selection.ndim == 2 and pixel is None:
         raise ValueError("shade: a per-pixel selection pmf needs the samples' pixels")
-    valid, x, n = _surface(scene, prim, origins, dirs)
+    valid, x, n = materialize(_surface, scene, prim, origins, dirs)
     w_cam = V.neg(dirs)
     emitter = jnp.where(valid, _prim_lookup(scene.prim_light, prim), -1)
     emission = _emission(scene, techniques, emitter, dirs, x, valid)
-    frame = frame_from_normal(n)
-    wi = to_local(frame, w_cam)
     material_id = _prim_lookup(scene.prim_material, prim).clip(0)
-    material = _gather_materials(scene, material_id)
+
+    def local(n, material_id):  # the frame, the camera direction in it, the material
+        frame = frame_from_normal(n)
+        return frame, to_local(frame, w_cam), _gather_materials(scene, material_id)
+
+    frame, wi, material = materialize(local, n, material_id)
     zero = jnp.zeros_like(x.x)
     directions, light, points, dists, oks = [], [], [], [], []
     for s, (name, bound) in enumerate(zip(techniques.names, techniques.lights)):
@@ -321,9 +325,9 @@ def evaluate(scene: SceneArrays, techniques: TechniqueSet, sh: Shading, hit_prim
                 row.append(jnp.where(keep, p_bsdf, 0.0))
                 continue
             if name_j not in densities:
-                densities[name_j] = _for_light(
+                densities[name_j] = materialize(lambda light, w, y, name_j=name_j: _for_light(
                     scene, techniques, light,
-                    lambda params, name_j=name_j: L.pdf(name_j, params, sh.x, sh.n, w, y))
+                    lambda params: L.pdf(name_j, params, sh.x, sh.n, w, y)), light, w, y)
             if bound_j is None:
                 weight = (scene.selection[at] if scene.selection.ndim == 1
                           else scene.selection[sh.pixel, at])
