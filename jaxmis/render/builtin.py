@@ -249,15 +249,15 @@ def boards(width: int = 256, height: int = 256, spp: int = 16) -> Scene:
     spherical (∝ 1) and parallel (∝ cos⁻³θ) densities together span the integrand ∝ cos θ.
 
     Light: a 1.2 × 1.2 square (x, z ∈ [-0.6, 0.6]) at y = 2 facing down, radiance
-    (8, 7.6, 6.8); seen from the board centres it spans 30°-53°. Boards: sixteen two-sided diffuse
-    0.68 × 0.47 rectangles with centres on a 4 × 4 grid (x ∈ {-1.5, -0.5, 0.5, 1.5},
-    z ∈ {-0.5, -1.2, -1.9, -2.6}; rows at y = 0.45, 0.75, 1.05, 1.35), tilted 0°, 8°, ..., 89°, 90° from the horizontal
-    (`_FACING_TILTS`): the larger tilts go to the boards farther from the light's axis, so
-    every light corner is at least 40° above every board's tangent plane; each tilted normal
-    points towards the axis, turned sideways by up to 35° (`_FACING_TURNS`). Reflectance grey
-    0.5, warm (0.7, 0.5, 0.3) or cool (0.3, 0.45, 0.7) in turn. Nothing else: a floor or a
-    wall would lie in the boards' shadows, and its penumbrae (occlusion, which no weighting of
-    these techniques spans) would dominate the image's error. Camera at (0, 1.7, 2.2) looking
+    (8, 7.6, 6.8); seen from the board centres it spans 30°-53°. Boards: sixteen two-sided
+    diffuse 0.68 × 0.47 rectangles with centres on a 4 × 4 grid (x ∈ {-1.5, -0.5, 0.5, 1.5},
+    z ∈ {-0.5, -1.2, -1.9, -2.6}; rows at y = 0.45, 0.75, 1.05, 1.35), tilted 0°, 8°, ...,
+    89°, 90° from the horizontal (`_FACING_TILTS`): the larger tilts go to the boards farther
+    from the light's axis, so every light corner is at least 40° above every board's tangent
+    plane; each tilted normal points towards the axis, turned sideways by up to 35°
+    (`_FACING_TURNS`). Reflectance grey 0.5, warm (0.7, 0.5, 0.3) or cool (0.3, 0.45, 0.7) in
+    turn. Nothing else: a floor or a wall would lie in the boards' shadows, and its penumbrae
+    (occlusion, which no weighting of these techniques spans) would dominate the error. Camera at (0, 1.7, 2.2) looking
     at (0, 0.5, -1.5), horizontal fov 50°: the boards fill about 30% of the view, the light's
     edge shows at the top. 34 triangles (in-kernel intersection).
     """

@@ -5,8 +5,8 @@ import sys
 from pathlib import Path
 
 from .. import io
-from ..estimators import STRATEGIES, make_strategy, strategy_options
 from ..cli import MAX_BETA, MAX_SEED, integer, output_file, real
+from ..estimators import STRATEGIES, make_strategy, strategy_options
 from .integrator import LIGHT_SELECTIONS, TECHNIQUES
 from .output import check_output_path, write_render
 from .render import RenderConfig, render

@@ -4,16 +4,13 @@
 fixed-size pixel tiles (each kernel compiles once; memory stays bounded by the tile size),
 one sample of each technique per pixel per pass, and hands the samples to the strategy. The
 passes come from `passes.Pipeline` (kernels, Embree, several tiles in flight); scenes are
-turned into kernel arrays and a tracer by `prepare.prepare`.
+turned into kernel arrays and a tracer by `prepare.prepare`; the accumulators and their
+checkpoints live in `checkpoint`, the fixed-intersection gradient API in `gradient`.
 """
 
 import dataclasses
-import hashlib
-import json
 import os
 import time
-import zipfile
-from pathlib import Path
 from typing import NamedTuple
 
 import jax
@@ -21,14 +18,14 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm import tqdm
 
-from .. import io
-from .integrator import SceneArrays, evaluate, shade, stack_evaluation
-from .passes import Pipeline, pass_samples, trace_pass
-from .prepare import PreparedScene, prepare
-from .selection import check_trainable, train_selection
 from ..estimators import Power, Single, Strategy, make_strategy
 from ..solve import SolveStatus
+from .checkpoint import Layout, checkpoint_key, read_checkpoint, write_checkpoint, zero_tile
+from .gradient import fixed_intersection_estimate
+from .passes import Pipeline, trace_pass
+from .prepare import PreparedScene, prepare
 from .scene import Scene
+from .selection import check_trainable, train_selection
 
 __all__ = ["PreparedScene", "RenderConfig", "RenderResult", "fixed_intersection_estimate",
            "prepare", "render", "trace_pass"]
@@ -190,13 +187,13 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
                                    threads=config.threads)
         arrays = arrays._replace(selection=jnp.asarray(training.pmf, dtype))
     training_seconds = training.stats["seconds"] if trained else 0.0
-    key = _checkpoint_key(scene, config, prepared, arrays)
-    layout = _Layout.of(strategy, counts, dtype, pixels_total)
+    key = checkpoint_key(scene, config, prepared, arrays)
+    layout = Layout.of(strategy, counts, dtype, pixels_total)
     hist = (jnp.zeros(len(prepared.material_names), jnp.int32),
             jnp.zeros(len(prepared.arrays.selection), jnp.int32))
     start_passes, loaded = 0, None
     if resume is not None:
-        start_passes, loaded = _read_checkpoint(resume, key, layout, hist)
+        start_passes, loaded = read_checkpoint(resume, key, layout, hist)
         if config.time_budget is None and start_passes > spp:
             raise ValueError(f"resume: {resume} holds {start_passes} passes, more than spp "
                              f"= {spp}")
@@ -205,7 +202,7 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
                                       if config.time_budget is None else None), arrays=arrays)
     tile, n_tiles = pipeline.tile, pipeline.n_tiles
     if loaded is None:
-        acc = [pipeline.place(_zero_tile(strategy, counts, tile, dtype))
+        acc = [pipeline.place(zero_tile(strategy, counts, tile, dtype))
                for _ in range(n_tiles)]
     else:
         acc = [pipeline.place(layout.tile_of(loaded[0], t, tile)) for t in range(n_tiles)]
@@ -234,7 +231,7 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
 
     def save(snap):
         s0 = time.perf_counter()
-        _write_checkpoint(checkpoint, key, snap, layout)
+        write_checkpoint(checkpoint, key, snap, layout)
         timing["checkpoint"] += time.perf_counter() - s0
 
     with tqdm(total=None if config.time_budget else spp, initial=passes, unit="pass",
@@ -349,132 +346,4 @@ def _tile_increment(res):
     return (res.emission, nf.pixels), (nf.materials, nf.lights)
 
 
-# ------------------------------------------------------------------------------ checkpoints
-#
-# A checkpoint holds every tile's accumulators (strategy state, emission, non-finite counts)
-# stitched into per-image arrays, so that it does not depend on the tile size or the thread
-# count, plus the non-finite histograms. `<path>` is the arrays (npz), `<path>.json` what
-# must match to resume and the number of passes.
-
-CHECKPOINT_VERSION = 1
-
-
-def _zero_tile(strategy: Strategy, counts, tile: int, dtype):
-    return (strategy.init(counts, (tile,), 3, dtype), jnp.zeros((tile, 3), dtype),
-            jnp.zeros(tile, jnp.int32))
-
-
-class _Layout(NamedTuple):
-    """A tile's accumulators: tree structure, which leaves are per pixel (leading axis), and
-    the image-wide leaves' shapes and dtypes."""
-
-    tree: object
-    per_pixel: list
-    image: list
-
-    @staticmethod
-    def of(strategy: Strategy, counts, dtype, num_pixels: int) -> "_Layout":
-        one, two, image = (jax.eval_shape(lambda n=n: _zero_tile(strategy, counts, n, dtype))
-                           for n in (1, 2, num_pixels))
-        return _Layout(jax.tree.structure(one), [a.shape != b.shape for a, b in zip(
-            jax.tree.leaves(one), jax.tree.leaves(two))], jax.tree.leaves(image))
-
-    def tile_of(self, leaves, t: int, tile: int):
-        """Tile `t`'s accumulators from the image-wide `leaves` (padding pixels repeat the
-        last pixel, as the pipeline's do)."""
-        rows = np.minimum(np.arange(t * tile, (t + 1) * tile), self.image[0].shape[0] - 1)
-        return jax.tree.unflatten(self.tree, [jnp.asarray(a[rows] if p else a)
-                                              for a, p in zip(leaves, self.per_pixel)])
-
-    def image_of(self, acc) -> list:
-        """The image-wide leaves of the tiles' accumulators `acc`."""
-        tiles = [jax.tree.leaves(a) for a in acc]
-        n = self.image[0].shape[0]
-        return [np.concatenate([np.asarray(t[i]) for t in tiles])[:n] if p
-                else np.asarray(tiles[0][i]) for i, p in enumerate(self.per_pixel)]
-
-
-def _checkpoint_key(scene: Scene, config: RenderConfig, prepared: PreparedScene,
-                    arrays: SceneArrays) -> dict:
-    """What a resumed render must share with the checkpointed one (JSON-normalised);
-    `arrays`: the main passes' (with a trained selection pmf)."""
-    digest = hashlib.sha256()
-    for leaf in jax.tree.leaves((arrays, prepared.camera.kernel_params(arrays.radii.dtype))):
-        a = np.asarray(leaf)
-        digest.update(f"{a.dtype}{a.shape}".encode())
-        digest.update(np.ascontiguousarray(a).tobytes())
-    strategy = config.strategy
-    return json.loads(io.json_text({
-        "scene": scene.name, "scene_digest": digest.hexdigest(),
-        "strategy": {"name": strategy.name, **dataclasses.asdict(strategy)},
-        "techniques": list(config.techniques), "technique_slots": list(prepared.techniques.labels),
-        "light_selection": config.light_selection, "seed": config.seed,
-        "resolution": [prepared.camera.width, prepared.camera.height],
-        "camera_jitter": config.camera_jitter, "visibility": config.visibility}))
-
-
-def _write_checkpoint(path, key: dict, snapshot, layout: _Layout) -> None:
-    passes, acc, hist = snapshot
-    leaves = layout.image_of(acc) + [np.asarray(h) for h in hist]
-    path = Path(path)
-    with io.atomic_paths(path, path.with_name(path.name + ".json")) as (npz, meta):
-        with open(npz, "wb") as file:
-            np.savez(file, *leaves)
-        meta.write_text(io.json_text({"version": CHECKPOINT_VERSION, "passes": passes,
-                                      "leaves": len(leaves), **key}), encoding="utf-8")
-
-
-def _read_checkpoint(path, key: dict, layout: _Layout, hist):
-    """`(passes, (image-wide leaves, histograms))` of the checkpoint at `path`; raises unless
-    it was written by a render with the same `key` (and holds arrays like `layout`'s and
-    `hist`)."""
-    path = Path(path)
-    try:
-        meta = json.loads(path.with_name(path.name + ".json").read_text(encoding="utf-8"))
-        with np.load(path) as npz:
-            leaves = [npz[f"arr_{i}"] for i in range(meta["leaves"])]
-    except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile) as error:
-        raise ValueError(f"resume: cannot read the checkpoint {path}: {error}") from None
-    if meta.get("version") != CHECKPOINT_VERSION:
-        raise ValueError(f"resume: {path} is not a checkpoint of this version")
-    differ = [k for k in key if meta.get(k) != key[k]]
-    if differ:
-        raise ValueError(f"resume: {path} was written by a different render ({', '.join(differ)}"
-                         " differ)")
-    like = layout.image + list(hist)
-    if len(leaves) != len(like) or any(a.shape != b.shape or a.dtype != b.dtype
-                                       for a, b in zip(leaves, like)):
-        raise ValueError(f"resume: {path} holds arrays unlike this render's")
-    return int(meta["passes"]), (leaves[:-2], tuple(jnp.asarray(h) for h in leaves[-2:]))
-
-
 _add = jax.jit(lambda a, b: jax.tree.map(jnp.add, a, b))
-
-
-def fixed_intersection_estimate(prepared: PreparedScene, pixels, seed: int, pass_index: int = 0,
-                                *, beta: float = 2.0):
-    """One pass's per-pixel power-heuristic estimate as a function of the scene arrays.
-
-    Traces pass `pass_index` of a render with seed `seed` over `pixels` once with
-    `prepared.arrays` and returns `fn(arrays) -> [K, 3]`, which recomputes camera hits,
-    sampled directions, light points, integrand and densities in JAX with the intersections
-    (which primitive each ray hits, which light samples are occluded) held fixed:
-    differentiable with respect to materials, lights and geometry. Finite differences of full
-    renders with the same seed (common random numbers) converge to its derivatives.
-    """
-    tech, eps = prepared.techniques, prepared.tracer.epsilon
-    pixels = jnp.asarray(pixels, jnp.int32)
-    _, _, (prim, hit_prim, visible) = trace_pass(prepared, prepared.arrays, pixels, seed,
-                                                 pass_index, {})
-    strategy, counts = Power(beta), (1,) * len(tech)
-
-    def estimate(arrays: SceneArrays):
-        o, d, u = pass_samples(prepared, arrays, pixels, seed, pass_index)
-        sh = shade(arrays, tech, o, d, jnp.asarray(prim), u, pixels)
-        ev = stack_evaluation(evaluate(arrays, tech, sh, jnp.asarray(hit_prim),
-                                       jnp.asarray(visible), eps))
-        state = strategy.add(counts, strategy.init(counts, (pixels.shape[0],), 3, o.x.dtype),
-                             ev.pdfs, ev.f)
-        return state["sum"] + jnp.stack(sh.emission, -1)
-
-    return estimate

@@ -1,0 +1,115 @@
+"""The render's accumulators (per tile: strategy state, emission, non-finite counts) and their
+checkpoints.
+
+A checkpoint holds every tile's accumulators stitched into per-image arrays, so that it does
+not depend on the tile size or the thread count, plus the non-finite histograms. `<path>` is
+the arrays (npz), `<path>.json` what must match to resume and the number of passes; both are
+written atomically."""
+
+import dataclasses
+import hashlib
+import json
+import zipfile
+from pathlib import Path
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .. import io
+from ..estimators import Strategy
+from .integrator import SceneArrays
+from .prepare import PreparedScene
+from .scene import Scene
+
+CHECKPOINT_VERSION = 1
+
+
+def zero_tile(strategy: Strategy, counts, tile: int, dtype):
+    return (strategy.init(counts, (tile,), 3, dtype), jnp.zeros((tile, 3), dtype),
+            jnp.zeros(tile, jnp.int32))
+
+
+class Layout(NamedTuple):
+    """A tile's accumulators: tree structure, which leaves are per pixel (leading axis), and
+    the image-wide leaves' shapes and dtypes."""
+
+    tree: object
+    per_pixel: list
+    image: list
+
+    @staticmethod
+    def of(strategy: Strategy, counts, dtype, num_pixels: int) -> "Layout":
+        one, two, image = (jax.eval_shape(lambda n=n: zero_tile(strategy, counts, n, dtype))
+                           for n in (1, 2, num_pixels))
+        return Layout(jax.tree.structure(one), [a.shape != b.shape for a, b in zip(
+            jax.tree.leaves(one), jax.tree.leaves(two))], jax.tree.leaves(image))
+
+    def tile_of(self, leaves, t: int, tile: int):
+        """Tile `t`'s accumulators from the image-wide `leaves` (padding pixels repeat the
+        last pixel, as the pipeline's do)."""
+        rows = np.minimum(np.arange(t * tile, (t + 1) * tile), self.image[0].shape[0] - 1)
+        return jax.tree.unflatten(self.tree, [jnp.asarray(a[rows] if p else a)
+                                              for a, p in zip(leaves, self.per_pixel)])
+
+    def image_of(self, acc) -> list:
+        """The image-wide leaves of the tiles' accumulators `acc`."""
+        tiles = [jax.tree.leaves(a) for a in acc]
+        n = self.image[0].shape[0]
+        return [np.concatenate([np.asarray(t[i]) for t in tiles])[:n] if p
+                else np.asarray(tiles[0][i]) for i, p in enumerate(self.per_pixel)]
+
+
+def checkpoint_key(scene: Scene, config, prepared: PreparedScene,
+                    arrays: SceneArrays) -> dict:
+    """What a resumed render must share with the checkpointed one (JSON-normalised);
+    `arrays`: the main passes' (with a trained selection pmf)."""
+    digest = hashlib.sha256()
+    for leaf in jax.tree.leaves((arrays, prepared.camera.kernel_params(arrays.radii.dtype))):
+        a = np.asarray(leaf)
+        digest.update(f"{a.dtype}{a.shape}".encode())
+        digest.update(np.ascontiguousarray(a).tobytes())
+    strategy = config.strategy
+    return json.loads(io.json_text({
+        "scene": scene.name, "scene_digest": digest.hexdigest(),
+        "strategy": {"name": strategy.name, **dataclasses.asdict(strategy)},
+        "techniques": list(config.techniques), "technique_slots": list(prepared.techniques.labels),
+        "light_selection": config.light_selection, "seed": config.seed,
+        "resolution": [prepared.camera.width, prepared.camera.height],
+        "camera_jitter": config.camera_jitter, "visibility": config.visibility}))
+
+
+def write_checkpoint(path, key: dict, snapshot, layout: Layout) -> None:
+    passes, acc, hist = snapshot
+    leaves = layout.image_of(acc) + [np.asarray(h) for h in hist]
+    path = Path(path)
+    with io.atomic_paths(path, path.with_name(path.name + ".json")) as (npz, meta):
+        with open(npz, "wb") as file:
+            np.savez(file, *leaves)
+        meta.write_text(io.json_text({"version": CHECKPOINT_VERSION, "passes": passes,
+                                      "leaves": len(leaves), **key}), encoding="utf-8")
+
+
+def read_checkpoint(path, key: dict, layout: Layout, hist):
+    """`(passes, (image-wide leaves, histograms))` of the checkpoint at `path`; raises unless
+    it was written by a render with the same `key` (and holds arrays like `layout`'s and
+    `hist`)."""
+    path = Path(path)
+    try:
+        meta = json.loads(path.with_name(path.name + ".json").read_text(encoding="utf-8"))
+        with np.load(path) as npz:
+            leaves = [npz[f"arr_{i}"] for i in range(meta["leaves"])]
+    except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile) as error:
+        raise ValueError(f"resume: cannot read the checkpoint {path}: {error}") from None
+    if meta.get("version") != CHECKPOINT_VERSION:
+        raise ValueError(f"resume: {path} is not a checkpoint of this version")
+    differ = [k for k in key if meta.get(k) != key[k]]
+    if differ:
+        raise ValueError(f"resume: {path} was written by a different render ({', '.join(differ)}"
+                         " differ)")
+    like = layout.image + list(hist)
+    if len(leaves) != len(like) or any(a.shape != b.shape or a.dtype != b.dtype
+                                       for a, b in zip(leaves, like)):
+        raise ValueError(f"resume: {path} holds arrays unlike this render's")
+    return int(meta["passes"]), (leaves[:-2], tuple(jnp.asarray(h) for h in leaves[-2:]))
