@@ -24,8 +24,8 @@ import math
 from pathlib import Path
 
 import numpy as np
-
 from flipbook import write_flipbook
+
 from jaxmis import io as jio
 from jaxmis.render.output import read_exr
 

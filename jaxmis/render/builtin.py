@@ -257,9 +257,9 @@ def boards(width: int = 256, height: int = 256, spp: int = 16) -> Scene:
     plane; each tilted normal points towards the axis, turned sideways by up to 35°
     (`_FACING_TURNS`). Reflectance grey 0.5, warm (0.7, 0.5, 0.3) or cool (0.3, 0.45, 0.7) in
     turn. Nothing else: a floor or a wall would lie in the boards' shadows, and its penumbrae
-    (occlusion, which no weighting of these techniques spans) would dominate the error. Camera at (0, 1.7, 2.2) looking
-    at (0, 0.5, -1.5), horizontal fov 50°: the boards fill about 30% of the view, the light's
-    edge shows at the top. 34 triangles (in-kernel intersection).
+    (occlusion, which no weighting of these techniques spans) would dominate the error.
+    Camera at (0, 1.7, 2.2) looking at (0, 0.5, -1.5), horizontal fov 50°: the boards fill
+    about 30% of the view, the light's edge shows at the top. 34 triangles (in-kernel intersection).
     """
     colours = (diffuse(0.5), diffuse((0.7, 0.5, 0.3)), diffuse((0.3, 0.45, 0.7)))
     shapes = []
