@@ -125,11 +125,12 @@ def decomposition(scene: dict) -> dict:
     out = {}
     for techniques in scene.get("unoccluded", {}).get("equal-spp", {}):
         for method in scene["unoccluded"]["equal-spp"][techniques]:
-            full, fixed, unocc = (scene[v]["equal-spp"][techniques][method]["relmse"][0]
-                                  for v in ("full", "fixed-camera", "unoccluded"))
+            (full, _), fixed, unocc = (scene[v]["equal-spp"][techniques][method]["relmse"]
+                                       for v in ("full", "fixed-camera", "unoccluded"))
             out.setdefault(techniques, {})[method] = {
-                "full": full, "footprint": full - fixed, "visibility": fixed - unocc,
-                "directional": unocc, "fixed": fixed}
+                "full": full, "footprint": full - fixed[0], "visibility": fixed[0] - unocc[0],
+                "directional": unocc[0], "fixed": fixed[0], "fixed_se": fixed[1],
+                "directional_se": unocc[1]}
     return out
 
 
@@ -160,7 +161,30 @@ def best_single(scene, budget, techniques):
     return name, ratio(singles[name]["relmse"], rows["optimal"]["relmse"])
 
 
-def claims(data: dict) -> list[str]:
+def lower_bound(base: float, value: float, se: float) -> str:
+    """`base / value`, or a lower bound where `value` is within two standard errors of 0
+    (the reference's own error subtracted, a near-exact estimator's relMSE is noise)."""
+    if value > 2 * se:
+        return f"{base / value:.3g}×"
+    return f"≥ {base / (max(value, 0.0) + 2 * se):.3g}× (its relMSE is within 2 se of 0)"
+
+
+def selection_gains(results: Path) -> dict | None:
+    """Equal-time relMSE means of `selection_study.py`'s methods (its errors.json), if run."""
+    path = results.parent / "selection" / "errors.json"
+    if not path.exists():
+        return None
+    rows = [r for r in json.loads(path.read_text()) if r["budget"] == "equal-time"]
+    return {m: mean_se([r["relmse"] for r in rows if r["method"] == m])
+            for m in dict.fromkeys(r["method"] for r in rows)}
+
+
+def horizon_rows(results: Path) -> list[dict]:
+    path = results.parent / "horizon" / "horizon.json"
+    return json.loads(path.read_text())["rows"] if path.exists() else []
+
+
+def claims(data: dict, results: Path) -> list[str]:
     """The paper's claims, each with our number and the measured reason for a difference."""
     g = lambda x: "n/a" if x is None else f"{x[0]:.2f}× ± {x[1]:.2f}"  # noqa: E731
     lines = ["| claim (paper) | scene | ours | why it differs (measured) |", "|---|---|---|---|"]
@@ -171,21 +195,41 @@ def claims(data: dict) -> list[str]:
         why = ""
         if "power" in dec and "optimal" in dec:
             p, o = dec["power"], dec["optimal"]
-            why = (f"footprint {p['footprint'] / p['full']:.0%} of power's relMSE (no weighting "
-                   f"removes it); fixed camera sample: {p['fixed'] / o['fixed']:.2f}×; "
-                   f"unoccluded: {p['directional'] / o['directional']:.2f}×")
+            why = (f"pixel footprint {p['footprint'] / p['full']:.0%} of power's relMSE (no "
+                   f"weighting removes it); with a fixed camera sample optimal gains "
+                   f"{lower_bound(p['fixed'], o['fixed'], o['fixed_se'])}, with visibility off "
+                   f"too {lower_bound(p['directional'], o['directional'], o['directional_se'])}")
         single, single_gain = best_single(scene, "equal-time", SP)
         lines += [
-            f"| optimal S+P vs power: 10× (dining room), 9× (staircase) at equal time | {name} | "
+            f"| optimal S+P vs power: 10× (dining room) at equal time | {name} | "
             f"{g(gain(scene, 'equal-time', SP, 'optimal'))} (equal spp "
             f"{g(gain(scene, 'equal-spp', SP, 'optimal'))}) | {why} |",
             f"| optimal S+P vs best single technique: 3.4× | {name} | {g(single_gain)} "
             f"(best single: {single}) | |",
             f"| progressive S+P vs power: 3–5.5× | {name} | "
             f"{g(gain(scene, 'equal-time', SP, 'progressive'))} | |",
-            f"| U+S gains less than S+P on surfaces not parallel to the light | {name} | "
-            f"U+S {g(gain(scene, 'equal-spp', US, 'optimal'))} vs S+P "
-            f"{g(gain(scene, 'equal-spp', SP, 'optimal'))} (equal spp) | |"]
+            f"| S+P spans the diffuse integrand on any orientation, U+S only near parallel | "
+            f"{name} | optimal vs power, equal spp: U+S "
+            f"{g(gain(scene, 'equal-spp', US, 'optimal'))}, S+P "
+            f"{g(gain(scene, 'equal-spp', SP, 'optimal'))} | |"]
+    cut = [r for r in horizon_rows(results) if r["cut"]]
+    above = [r for r in horizon_rows(results) if not r["cut"]]
+    if cut and above:
+        span = lambda rs: (f"{min(r['power'] / r['optimal'] for r in rs):.3g}–"  # noqa: E731
+                           f"{max(r['power'] / r['optimal'] for r in rs):.3g}×")
+        lines.append(
+            "| (supplement) the S+P combination approximates the unoccluded integrand | one "
+            f"point, quadrature | power / optimal variance {span(above)} with the light above "
+            f"the tangent plane, {span(cut)} where the plane cuts it | parallel's projection "
+            "diverges at the horizon and f has a kink there: `horizon_study.py` |")
+    sel = selection_gains(results)
+    sel_text = ("" if not sel else "; ".join(f"{m} {fmt(v)}" for m, v in sel.items()))
+    lines.append(
+        "| staircase: optimal with trained + uniform light selection as two techniques, 8.9× "
+        "vs power | many-lights | not run as such: jaxmis selects lights with one pmf per "
+        "render (trained selection is a mode, not a technique). Equal-time relMSE by "
+        f"selection: {sel_text or 'run selection_study.py'} | the gain comes from the trained "
+        "pmf, not from the weights |")
     return lines
 
 
@@ -245,7 +289,7 @@ def main():
     data = collect(args.results)
     lines = ["# The paper's experiment, measured", "",
              "Errors: see `experiments/paper_report.py`. Ratios > 1: the method beats the "
-             "baseline.", "", "## Claims", ""] + claims(data)
+             "baseline.", "", "## Claims", ""] + claims(data, args.results)
     lines += ["", "## Mitsuba 3 `direct` at equal time", ""] + mitsuba_table(data)
     for name, scene in data.items():
         s = scene["study"]
