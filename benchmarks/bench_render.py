@@ -160,8 +160,8 @@ def budget(name, width=256, height=256, passes=4) -> dict:
                                       rd[s], rt[s])
                 parts = stage("spheres + evaluate", P._evaluate_embree, arrays, sh, hp, ht, bl,
                               st=st)
-            evs, ems, _ = stage("stack (finish)", pipe._finish, parts, sh)
-            return evs[0]
+            evs, _, _ = stage("stack (finish)", pipe._finish, parts, sh)
+            return jax.tree.map(lambda a: a[0], evs)
 
         states = [pipe.place(strategy.init(counts, (pipe.tile,), 3, jnp.float32))
                   for _ in range(pipe.n_tiles)]  # placed as render does: one compiled add

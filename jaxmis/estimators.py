@@ -188,6 +188,20 @@ class Strategy(abc.ABC):
                                              technique_index(counts))
         return self._add(counts, state, pdfs, f)
 
+    @functools.partial(jax.jit, static_argnums=(0, 1))
+    def add_passes(self, counts: Counts, state: dict, pdfs: Array, f: Array, count) -> dict:
+        """Add the first `count` iterations of the stacks `pdfs[T, ..., S, N]`,
+        `f[T, ..., S, C]` (one compiled call for a kernel call's passes)."""
+        def added(state, p, v):  # in the state's dtypes
+            return jax.tree.map(lambda new, old: new.astype(old.dtype),
+                                self.add(counts, state, p, v), state)
+
+        def step(state, x):
+            j, p, v = x
+            return jax.lax.cond(j < count, lambda s: added(s, p, v), lambda s: s, state), None
+
+        return jax.lax.scan(step, state, (jnp.arange(pdfs.shape[0]), pdfs, f))[0]
+
     @abc.abstractmethod
     def _add(self, counts: Counts, state: dict, pdfs: Array, f: Array) -> dict:
         ...

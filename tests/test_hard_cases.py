@@ -59,6 +59,11 @@ class Recording(E.Strategy):
         self.passes.append((np.asarray(pdfs, np.float64), np.asarray(f, np.float64)))
         return self.inner.add(counts, state, pdfs, f)
 
+    def add_passes(self, counts, state, pdfs, f, count):
+        for j in range(count):
+            state = self.add(counts, state, pdfs[j], f[j])
+        return state
+
     def _add(self, counts, state, pdfs, f):
         return self.inner._add(counts, state, pdfs, f)
 

@@ -20,7 +20,8 @@ CPU devices (`jax_num_cpu_devices`, set to the core count when this module is im
 JAX starts): one compiled program, its halves on both cores; the strategy's updates follow
 the samples' sharding.
 
-`Pipeline.run` yields one `PassResult` per finished (tile, pass), in pass order per tile.
+`Pipeline.run` yields one `ItemResult` (a tile's passes of one kernel call, stacked) per
+finished work item, in pass order per tile.
 """
 
 import collections
@@ -64,8 +65,8 @@ CAMERA_DIMS = 2  # random dimensions 0, 1: the pixel jitter; then 3 per techniqu
 FIXED_JITTER_SEED = seed_word(0)  # `Static.camera_jitter` off: the jitter of seed 0, pass 0
 IN_FLIGHT = 2  # work items traced concurrently on the Embree path
 MIN_DEVICE_PIXELS = 8192  # smaller shards are not worth a device (dispatch costs)
-# Passes per kernel call at most: each pass is a separate output of the compiled program, and
-# compile time grows with their number (veach 8x8: 8 s at 16 passes, 115 s at 1024).
+# Passes per kernel call at most: compile time grows with their number (veach 8x8: 8 s at 16
+# passes, 115 s at 1024), and 57 passes per call ran no faster than 16 on a 32x24 film.
 MAX_PASSES_PER_CALL = 16
 
 
@@ -91,12 +92,16 @@ class NonFinite(NamedTuple):
     lights: jax.Array  # [L] by the light with non-finite radiance, density or direction
 
 
-class PassResult(NamedTuple):
+class ItemResult(NamedTuple):
+    """The passes `pass0 .. pass0 + count - 1` of one tile, stacked (leading axis: the work
+    item's passes; those from `count` on are padding, to be ignored)."""
+
     tile: int
-    pass_index: int
-    evaluation: Evaluation  # [K, S, 3], [K, S, N], [K, S]
-    emission: jax.Array  # [K, 3] directly visible emission (non-finite values dropped)
-    nonfinite: NonFinite
+    pass0: int
+    count: int
+    evaluation: Evaluation  # [T, K, S, 3], [T, K, S, N], [T, K, S]
+    emission: jax.Array  # [T, K, 3] directly visible emission (non-finite values dropped)
+    nonfinite: NonFinite  # [T, K], [T, M], [T, L]
 
 
 def _sample_pixels(pixels, st: Static):
@@ -217,7 +222,7 @@ def _evaluate_embree(arrays: SceneArrays, sh, tri_prim, tri_t, tri_blocked, *, s
 @functools.partial(jax.jit, static_argnames=("npasses", "devices", "num_materials",
                                              "num_lights"))
 def _finish(parts, sh, *, npasses: int, devices: int, num_materials: int, num_lights: int):
-    """Stacked evaluations, emission and `NonFinite` counts, one per pass."""
+    """Evaluations, emission and `NonFinite` counts, stacked by pass."""
     ev = stack_evaluation(parts)
     emission = jnp.stack(sh.emission, -1)
     emission_ok = jnp.all(jnp.isfinite(emission), -1)
@@ -238,9 +243,8 @@ def _finish(parts, sh, *, npasses: int, devices: int, num_materials: int, num_li
         rows[..., None], per_pass(jnp.maximum(blame, 0))].add(per_pass(by_light))
     lights = lights.at[rows, per_pass(jnp.maximum(sh.emitter, 0))].add(per_pass(emission_bad))
     pixels = per_pass(jnp.sum(ev.bad, -1, dtype=jnp.int32) + emission_bad)
-    evs = zip(per_pass(ev.f), per_pass(ev.pdfs), per_pass(ev.bad))
-    return (tuple(Evaluation(*x) for x in evs), tuple(per_pass(emission)),
-            tuple(NonFinite(*x) for x in zip(pixels, materials, lights)))
+    return (Evaluation(per_pass(ev.f), per_pass(ev.pdfs), per_pass(ev.bad)),
+            per_pass(emission), NonFinite(pixels, materials, lights))
 
 
 def _static(p: PreparedScene, npasses: int, devices: int = 1) -> Static:
@@ -379,14 +383,15 @@ class Pipeline:
             self.timing[k] += v
         return out
 
-    def warm_up(self) -> PassResult:
+    def warm_up(self) -> ItemResult:
         """Compile by running one discarded item (a pass index no render uses)."""
-        (evs, ems, bad) = self._collect(self._item(0, 2**31 - 1 - self.st.npasses))
-        jax.block_until_ready(evs)
-        return PassResult(0, 0, evs[0], ems[0], bad[0])
+        pass0 = 2**31 - 1 - self.st.npasses
+        out = jax.block_until_ready(self._collect(self._item(0, pass0)))
+        return ItemResult(0, pass0, self.st.npasses, *out)
 
     def run(self, first_pass: int, count: int):
-        """`PassResult`s of passes `first_pass .. first_pass + count - 1` for every tile."""
+        """`ItemResult`s of passes `first_pass .. first_pass + count - 1` for every tile, in
+        pass order per tile."""
         n = self.st.npasses
         items = ((t, p0) for p0 in range(first_pass, first_pass + count, n)
                  for t in range(self.n_tiles))
@@ -394,17 +399,16 @@ class Pipeline:
         for item in items:
             pending.append((item, self._item(*item)))
             if len(pending) > self.in_flight:
-                yield from self._results(*pending.popleft(), first_pass + count)
+                yield self._result(*pending.popleft(), first_pass + count)
         while pending:
-            yield from self._results(*pending.popleft(), first_pass + count)
+            yield self._result(*pending.popleft(), first_pass + count)
 
-    def _results(self, item, handle, end: int):
+    def _result(self, item, handle, end: int) -> ItemResult:
         tile, pass0 = item
         start = time.perf_counter()
-        evs, ems, bad = jax.block_until_ready(self._collect(handle))  # bounds the queue
+        out = jax.block_until_ready(self._collect(handle))  # bounds the queue
         self.timing["jax"] += time.perf_counter() - start
-        for j in range(min(len(evs), end - pass0)):
-            yield PassResult(tile, pass0 + j, evs[j], ems[j], bad[j])
+        return ItemResult(tile, pass0, min(self.st.npasses, end - pass0), *out)
 
 
 def trace_pass(p: PreparedScene, arrays: SceneArrays, pixels, seed: int, pass_index: int,

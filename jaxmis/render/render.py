@@ -212,9 +212,10 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
     # rendering only; time a finalize of every tile, which a time budget must leave room for.
     compile_start = time.perf_counter()
     warm = pipeline.warm_up()
-    warm_state = strategy.add(counts, acc[0][0], warm.evaluation.pdfs, warm.evaluation.f)
+    warm_state = strategy.add_passes(counts, acc[0][0], warm.evaluation.pdfs, warm.evaluation.f,
+                                     warm.count)
     jax.block_until_ready((strategy.finalize(counts, warm_state),
-                           _add((acc[0][1:], hist), _tile_increment(warm))))
+                           _add_passes((acc[0][1:], hist), _tile_increment(warm), warm.count)))
     pipeline.timing = {k: 0.0 for k in pipeline.timing}
     compile_seconds = time.perf_counter() - compile_start
     if trained:
@@ -251,14 +252,14 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
                 for res in pipeline.run(passes, count):
                     t, ev = res.tile, res.evaluation
                     s0 = time.perf_counter()
-                    state = strategy.add(counts, acc[t][0], ev.pdfs, ev.f)
+                    state = strategy.add_passes(counts, acc[t][0], ev.pdfs, ev.f, res.count)
                     timing["strategy"] += time.perf_counter() - s0  # dispatch; work is queued
-                    rest, hist = _add((acc[t][1:], hist), _tile_increment(res))
+                    rest, hist = _add_passes((acc[t][1:], hist), _tile_increment(res), res.count)
                     acc[t] = (state, *rest)
-                    done[t] = res.pass_index + 1
+                    done[t] = res.pass0 + res.count
                     if t == n_tiles - 1:
-                        bar.update(1)
-                        rate = ((res.pass_index + 1 - start_passes) * pixels_total
+                        bar.update(res.count)
+                        rate = ((done[t] - start_passes) * pixels_total
                                 / (time.perf_counter() - start))
                         bar.set_postfix(Msamples_s=f"{rate / 1e6:.2f}")
                     if checkpoint is not None and done.count(done[t]) == n_tiles:
@@ -341,9 +342,17 @@ def _nonfinite_sources(prepared: PreparedScene, materials, lights) -> dict:
 
 
 def _tile_increment(res):
-    """What a pass adds to a tile's emission and non-finite counts, and to the histograms."""
+    """What an item's passes add to a tile's emission and non-finite counts, and to the
+    histograms (stacked by pass)."""
     nf = res.nonfinite
     return (res.emission, nf.pixels), (nf.materials, nf.lights)
 
 
-_add = jax.jit(lambda a, b: jax.tree.map(jnp.add, a, b))
+@jax.jit
+def _add_passes(acc, increments, count):
+    """`acc` plus the sum of the first `count` passes of the stacked `increments`."""
+    def total(a):
+        keep = (jnp.arange(a.shape[0]) < count).reshape((-1,) + (1,) * (a.ndim - 1))
+        return jnp.sum(jnp.where(keep, a, 0), axis=0, dtype=a.dtype)
+
+    return jax.tree.map(lambda a, b: a + total(b), acc, increments)
