@@ -24,7 +24,6 @@ import dataclasses
 import functools
 
 import hard_scenes as HS
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
