@@ -3,7 +3,8 @@
 Errors against each variant's reference (the mean of its chunks), per render:
 - relMSE = mean over pixels and channels of (x - ref)² / (ref² + 1e-2), minus the reference's
   own contribution mean(var_ref / (ref² + 1e-2)) (var_ref from the spread of its chunks);
-- median pixel error = median over pixels of the channel mean of |x - ref| / sqrt(ref² + 1e-2).
+- median pixel error = median over the lit pixels (reference > 0) of the channel mean of
+  |x - ref| / sqrt(ref² + 1e-2).
 Over seeds: mean ± standard error. Ratios of means carry delta-method standard errors.
 
 The decomposition (`fixed-camera`, `unoccluded` variants) splits a method's relMSE into the
@@ -46,8 +47,9 @@ class Reference:
     def errors(self, image: np.ndarray) -> dict:
         d = image - self.image
         rel = np.abs(d) / np.sqrt(self.image**2 + EPS)
+        lit = np.any(self.image > 0, -1)  # the background would make every median 0
         return {"relmse": float(np.mean(d**2 / (self.image**2 + EPS))) - self.own_relmse,
-                "median": float(np.median(rel.mean(-1)))}
+                "median": float(np.median(rel.mean(-1)[lit]))}
 
 
 def image_of(path: Path) -> tuple[np.ndarray, dict]:
