@@ -260,26 +260,30 @@ def technique_layers(channels: dict) -> dict:
             for k, v in sorted(channels.items()) if k.startswith(("alpha.", "weight."))}
 
 
-def flipbook(results: Path, name: str, scene: dict) -> Path:
-    rows = scene["full"]["equal-time"]
+def flipbook(results: Path, name: str, scene: dict, variant="full", budget="equal-time") -> Path:
+    """A flip-book of one variant and budget: the first technique set's methods, the other
+    sets' optimal, Mitsuba; seed-0 images, error maps, alpha/weight layers."""
+    rows = scene[variant][budget]
+    sets = scene["study"]["technique_sets"]
     views = {}
-    for techniques, method in ((SP, "power"), (SP, "optimal"), (SP, "progressive"),
-                               (SP, "single-spherical"), (SP, "single-parallel"),
-                               (US, "optimal"), (BSP, "optimal"), ("mitsuba", "mitsuba")):
+    picks = [(sets[0], m) for m in rows.get(sets[0], {})] + [(t, "optimal") for t in sets[1:]]
+    for techniques, method in picks + [("mitsuba", "mitsuba")]:
         r = rows.get(techniques, {}).get(method)
         if r is None:
             continue
         image, channels = image_of(r["first"])
         views[f"{SHORT.get(techniques, techniques)} {method}"] = {
             "image": image, "layers": technique_layers(channels),
-            "caption": f"equal time, relMSE {fmt(r['relmse'])} over {r['seeds']} seeds"}
-    ref = scene["references"]["full"].image
+            "caption": f"{budget}, relMSE {fmt(r['relmse'])} over {r['seeds']} seeds"}
+    ref = scene["references"][variant].image
     h, w = ref.shape[:2]
     c = max(8, min(h, w) // 4)
     crops = [(w // 2 - c // 2, h // 2 - c // 2, c, c), (w // 8, h // 8, c, c)]
-    path = results / f"{name}.html"
-    write_flipbook(path, f"{name}: equal time", ref, views, crops=crops,
-                   notes_html=f"<p>{html.escape(name)}: seed-0 images at equal time.</p>")
+    suffix = "" if variant == "full" else f"-{variant}"
+    path = results / f"{name}{suffix}.html"
+    write_flipbook(path, f"{name} ({variant}): {budget}", ref, views, crops=crops,
+                   notes_html=f"<p>{html.escape(name)}, variant {variant}: seed-0 images at "
+                   f"{budget}, against this variant's reference.</p>")
     return path
 
 
@@ -305,12 +309,14 @@ def main():
         if dec:
             lines += ["", "### Variance decomposition (relMSE at equal samples)", ""]
             lines += decomposition_table(dec)
-        flipbook(args.results, name, scene)
-        lines += ["", f"Flip-book: [{name}.html]({name}.html)"]
+        pages = [flipbook(args.results, name, scene)]
+        if "fixed-camera" in scene:
+            pages.append(flipbook(args.results, name, scene, "fixed-camera", "equal-spp"))
+        lines += ["", "Flip-books: " + ", ".join(f"[{p.name}]({p.name})" for p in pages)]
     text = "\n".join(lines) + "\n"
     jio.write_text(args.results / "report.md", text)
-    links = "".join(f'<li><a href="{html.escape(n)}.html">{html.escape(n)}</a></li>'
-                    for n in data)
+    links = "".join(f'<li><a href="{html.escape(p.name)}">{html.escape(p.stem)}</a></li>'
+                    for p in sorted(args.results.glob("*.html")) if p.name != "index.html")
     jio.write_text(args.results / "index.html",
                    f"<!doctype html><meta charset=utf-8><title>paper study</title>"
                    f"<h1>The paper's experiment</h1><ul>{links}</ul>"
