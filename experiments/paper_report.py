@@ -294,8 +294,13 @@ def main():
     args = parser.parse_args()
     data = collect(args.results)
     lines = ["# The paper's experiment, measured", "",
-             "Errors: see `experiments/paper_report.py`. Ratios > 1: the method beats the "
-             "baseline.", "", "## Claims", ""] + claims(data, args.results)
+             "relMSE against each variant's own reference (its own error subtracted), mean ± "
+             "standard error over the seeds; ratios > 1: the method beats the baseline. The "
+             "decomposition splits a method's relMSE at equal samples into the pixel footprint "
+             "(full − fixed-camera: the variance of the pixel's integral over the camera "
+             "jitter, the same for every unbiased weighting), visibility (fixed-camera − "
+             "unoccluded) and the unoccluded directional part, which is what MIS weights of "
+             "these techniques can act on.", "", "## Claims", ""] + claims(data, args.results)
     lines += ["", "## Mitsuba 3 `direct` at equal time", ""] + mitsuba_table(data)
     for name, scene in data.items():
         s = scene["study"]
