@@ -60,7 +60,7 @@ def atomic_paths(*paths: str | os.PathLike) -> Iterator[list[Path]]:
         yield tmps
         umask = os.umask(0)
         os.umask(umask)
-        with _signals_deferred():  # an interrupt lands after all renames, or before any
+        with signals_deferred():  # an interrupt lands after all renames, or before any
             for tmp, path in zip(tmps, paths):
                 os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; the usual permissions
                 os.replace(tmp, path)
@@ -70,7 +70,7 @@ def atomic_paths(*paths: str | os.PathLike) -> Iterator[list[Path]]:
 
 
 @contextlib.contextmanager
-def _signals_deferred() -> Iterator[None]:
+def signals_deferred() -> Iterator[None]:
     """Hold SIGINT and SIGTERM until the block ends (POSIX; elsewhere a no-op)."""
     if not hasattr(signal, "pthread_sigmask"):
         yield

@@ -18,6 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm import tqdm
 
+from .. import io
 from ..estimators import Power, Single, Strategy, make_strategy
 from ..solve import SolveStatus
 from .checkpoint import Layout, checkpoint_key, read_checkpoint, write_checkpoint, zero_tile
@@ -258,10 +259,12 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
                     acc[t] = (state, *rest)
                     done[t] = res.pass0 + res.count
                     if t == n_tiles - 1:
-                        bar.update(res.count)
                         rate = ((done[t] - start_passes) * pixels_total
                                 / (time.perf_counter() - start))
-                        bar.set_postfix(Msamples_s=f"{rate / 1e6:.2f}")
+                        # an interrupt inside tqdm could leave its lock held for close()
+                        with io.signals_deferred():
+                            bar.update(res.count)
+                            bar.set_postfix(Msamples_s=f"{rate / 1e6:.2f}")
                     if checkpoint is not None and done.count(done[t]) == n_tiles:
                         snapshot = (done[t], list(acc), hist)
                         if time.perf_counter() - last_write >= checkpoint_seconds:
