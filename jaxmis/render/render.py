@@ -213,10 +213,12 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
     # rendering only; time a finalize of every tile, which a time budget must leave room for.
     compile_start = time.perf_counter()
     warm = pipeline.warm_up()
-    warm_state = strategy.add_passes(counts, acc[0][0], warm.evaluation.pdfs, warm.evaluation.f,
-                                     warm.count)
-    jax.block_until_ready((strategy.finalize(counts, warm_state),
-                           _add_passes((acc[0][1:], hist), _tile_increment(warm), warm.count)))
+    warm_state, warm_rest = acc[0][0], (acc[0][1:], hist)
+    for _ in range(2):  # the second call takes the first's output shardings, as the loop does
+        warm_state = strategy.add_passes(counts, warm_state, warm.evaluation.pdfs,
+                                         warm.evaluation.f, warm.count)
+        warm_rest = _add_passes(warm_rest, _tile_increment(warm), warm.count)
+    jax.block_until_ready((strategy.finalize(counts, warm_state), warm_rest))
     pipeline.timing = {k: 0.0 for k in pipeline.timing}
     compile_seconds = time.perf_counter() - compile_start
     if trained:
