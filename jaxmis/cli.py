@@ -190,20 +190,23 @@ def build_parser() -> argparse.ArgumentParser:
 
 @contextlib.contextmanager
 def _interruptible():
-    """SIGTERM raises `Interrupted` as SIGINT raises `KeyboardInterrupt` (main thread only)."""
+    """SIGINT and SIGTERM raise `Interrupted` (main thread only). SIGINT gets the handler
+    too, not Python's default one, which a process started with SIGINT ignored (as by some
+    launchers and test runners) would not have."""
 
     def handler(signum, frame):
         raise Interrupted(signum)
 
     try:
-        previous = signal.signal(signal.SIGTERM, handler)
+        previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
     except ValueError:  # not the main thread: leave signals alone
         yield
         return
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for s, h in previous.items():
+            signal.signal(s, h)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -252,9 +252,18 @@ def jaxmis_process(cache, *argv, **kwargs):
     """`python -m jaxmis render veach --resolution 8x8 --layers ...` as a subprocess."""
     env = {**os.environ, "PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu",
            "JAX_COMPILATION_CACHE_DIR": str(cache),
-           "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
+           "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0", "PYTHONFAULTHANDLER": "1"}
     return subprocess.Popen([sys.executable, "-m", "jaxmis", "render", "veach", "--resolution",
-                             "8x8", "--layers", *map(str, argv)], env=env, **kwargs)
+                             "8x8", "--layers", *map(str, argv)], env=env,
+                            preexec_fn=_default_signals, **kwargs)
+
+
+def _default_signals():
+    """In the child: the signal mask and dispositions of a fresh shell's process, whatever the
+    test runner's worker inherited or blocked."""
+    signal.pthread_sigmask(signal.SIG_SETMASK, set())
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, signal.SIG_DFL)
 
 
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
@@ -279,7 +288,13 @@ def test_interrupted_render_leaves_nothing(tmp_path, compile_cache, signum):
             assert started.wait(120), f"no progress within 120 s: {bytes(err)!r}"
             time.sleep(0.5)
             proc.send_signal(signum)
-            status = proc.wait(60)
+            try:
+                status = proc.wait(60)
+            except subprocess.TimeoutExpired:
+                proc.send_signal(signal.SIGABRT)  # faulthandler: every thread's traceback
+                proc.wait(10)
+                reader.join(10)
+                pytest.fail(f"no exit within 60 s of the signal: {bytes(err)[-6000:]!r}")
         finally:
             proc.kill()
             reader.join(10)
