@@ -190,21 +190,25 @@ def build_parser() -> argparse.ArgumentParser:
 
 @contextlib.contextmanager
 def _interruptible():
-    """SIGINT and SIGTERM raise `Interrupted` (main thread only). SIGINT gets the handler
-    too, not Python's default one, which a process started with SIGINT ignored (as by some
-    launchers and test runners) would not have."""
+    """SIGINT and SIGTERM raise `Interrupted` (main thread only), also in a process started
+    with them ignored or blocked (as by some launchers and test runners)."""
 
     def handler(signum, frame):
         raise Interrupted(signum)
 
+    signals = {signal.SIGINT, signal.SIGTERM}
     try:
-        previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+        previous = {s: signal.signal(s, handler) for s in signals}
     except ValueError:  # not the main thread: leave signals alone
         yield
         return
+    posix = hasattr(signal, "pthread_sigmask")
+    mask = signal.pthread_sigmask(signal.SIG_UNBLOCK, signals) if posix else None
     try:
         yield
     finally:
+        if posix:
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
         for s, h in previous.items():
             signal.signal(s, h)
 

@@ -254,16 +254,7 @@ def jaxmis_process(cache, *argv, **kwargs):
            "JAX_COMPILATION_CACHE_DIR": str(cache),
            "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0", "PYTHONFAULTHANDLER": "1"}
     return subprocess.Popen([sys.executable, "-m", "jaxmis", "render", "veach", "--resolution",
-                             "8x8", "--layers", *map(str, argv)], env=env,
-                            preexec_fn=_default_signals, **kwargs)
-
-
-def _default_signals():
-    """In the child: the signal mask and dispositions of a fresh shell's process, whatever the
-    test runner's worker inherited or blocked."""
-    signal.pthread_sigmask(signal.SIG_SETMASK, set())
-    for s in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(s, signal.SIG_DFL)
+                             "8x8", "--layers", *map(str, argv)], env=env, **kwargs)
 
 
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
