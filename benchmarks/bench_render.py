@@ -16,11 +16,8 @@ Usage: python benchmarks/bench_render.py [--rounds 2] [--quick] [--out results/b
 """
 
 import argparse
-import contextlib
 import dataclasses
-import io
 import sys
-import tempfile
 import time
 import warnings
 from pathlib import Path
@@ -33,7 +30,7 @@ from tqdm import tqdm
 from jaxmis.geometry import RayTracer
 from jaxmis.geometry.inkernel import closest_hits, triangle_rows
 from jaxmis.io import run_metadata, write_json, write_text
-from jaxmis.mitsuba import load_scene, save_scene
+from jaxmis.mitsuba import load_scene
 from jaxmis.render import passes as P
 from jaxmis.render.prepare import IN_KERNEL_MAX_TRIANGLES, prepare
 from jaxmis.render.render import RenderConfig, render
@@ -41,7 +38,7 @@ from jaxmis.render.rng import seed_word
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "experiments"))
-from validate_mitsuba import light_technique, pick_variant  # noqa: E402
+from validate_mitsuba import MitsubaDirect, light_technique, pick_variant  # noqa: E402
 
 SCENES = ("box_area_v3", "meshlight_v05", "spheres_v05", "veach_v05")
 FILMS = ((32, 24), (256, 256), (1920, 1080))
@@ -185,28 +182,6 @@ def budget(name, width=256, height=256, passes=4) -> dict:
 
 # -- 3. jaxmis vs Mitsuba ------------------------------------------------------------------
 
-class Mitsuba:
-    def __init__(self, variant):
-        import mitsuba as mi
-
-        mi.set_variant(variant)
-        self.mi = mi
-        self.integrator = mi.load_dict({"type": "direct", "emitter_samples": 1,
-                                        "bsdf_samples": 1})
-
-    def load(self, scene):
-        with tempfile.TemporaryDirectory() as tmp:
-            save_scene(scene, Path(tmp) / "scene.xml")
-            with contextlib.redirect_stdout(io.StringIO()):
-                return self.mi.load_file(str(Path(tmp) / "scene.xml"))
-
-    def seconds(self, mscene, spp, seed=0):
-        start = time.perf_counter()
-        img = self.mi.render(mscene, integrator=self.integrator, spp=spp, seed=seed)
-        np.asarray(img)
-        return time.perf_counter() - start
-
-
 def throughput(names, films, rounds, mitsuba, bar) -> list:
     rows = []
     for name in names:
@@ -218,7 +193,7 @@ def throughput(names, films, rounds, mitsuba, bar) -> list:
             row = {"scene": name, "film": f"{width}x{height}", "spp": spp, "jaxmis": 0.0}
             mscene = mitsuba.load(scene) if mitsuba else None
             if mitsuba:
-                mitsuba.seconds(mscene, spp, seed=99)  # compile its kernels
+                mitsuba.render(mscene, spp, 99)  # compile its kernels
                 row["mitsuba"] = 0.0
             for r in range(rounds):
                 stats = render(scene, dataclasses.replace(cfg, seed=r), progress=False).stats
@@ -228,7 +203,7 @@ def throughput(names, films, rounds, mitsuba, bar) -> list:
                 row["passes_per_call"] = stats["passes_per_call"]
                 if mitsuba:
                     row["mitsuba"] = max(row["mitsuba"],
-                                         pixels * spp / mitsuba.seconds(mscene, spp, seed=r))
+                                         pixels * spp / mitsuba.render(mscene, spp, r)[1])
             if mitsuba:
                 row["ratio"] = row["jaxmis"] / row["mitsuba"]
             rows.append(row)
@@ -305,7 +280,7 @@ def main():
     films = FILMS[:2] if args.quick else FILMS
     try:
         variant, why = pick_variant("auto")
-        mitsuba = Mitsuba(variant)
+        mitsuba = MitsubaDirect(variant)
     except ImportError:
         variant, why, mitsuba = None, "mitsuba not installed", None
     with tqdm(total=len(names) * (len(films) + 1) + 3, desc="bench", unit="step") as bar:

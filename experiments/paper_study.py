@@ -31,16 +31,13 @@ Usage: python experiments/paper_study.py [--scenes boards room tilted veach ...]
 """
 
 import argparse
-import contextlib
 import dataclasses
-import io
-import tempfile
-import time
 import warnings
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
+from validate_mitsuba import MitsubaDirect, pick_variant
 
 from jaxmis import io as jio
 from jaxmis.estimators import (
@@ -52,7 +49,7 @@ from jaxmis.estimators import (
     Power,
     Single,
 )
-from jaxmis.mitsuba import load_scene, save_scene
+from jaxmis.mitsuba import load_scene
 from jaxmis.render.builtin import BUILTIN_SCENES, builtin_scene
 from jaxmis.render.output import write_render
 from jaxmis.render.render import RenderConfig, render
@@ -151,28 +148,8 @@ class Study:
                     bar.update(1)
 
 
-class Mitsuba:
-    """Mitsuba 3 `direct` (power heuristic, 1 emitter + 1 BSDF sample) on exported scenes."""
-
-    def __init__(self, variant: str):
-        import mitsuba as mi
-
-        mi.set_variant(variant)
-        self.mi, self.variant = mi, variant
-        self.integrator = mi.load_dict({"type": "direct", "emitter_samples": 1,
-                                        "bsdf_samples": 1})
-
-    def load(self, scene):
-        with tempfile.TemporaryDirectory() as tmp:
-            save_scene(scene, Path(tmp) / "scene.xml")
-            with contextlib.redirect_stdout(io.StringIO()):
-                return self.mi.load_file(str(Path(tmp) / "scene.xml"))
-
-    def render(self, mscene, spp: int, seed: int) -> tuple[np.ndarray, float]:
-        start = time.perf_counter()
-        image = np.array(self.mi.render(mscene, integrator=self.integrator, spp=spp,
-                                        seed=seed), np.float32)[..., :3]
-        return image, time.perf_counter() - start
+class Mitsuba(MitsubaDirect):
+    """Mitsuba 3 `direct` at equal time."""
 
     def equal_time(self, scene, seconds: float, seeds: int, folder: Path, settings) -> dict:
         """Renders at the spp whose measured time is closest to `seconds`."""
@@ -180,7 +157,7 @@ class Mitsuba:
         self.render(mscene, 4, 999)  # compile
         _, t = self.render(mscene, 64, 998)
         spp = max(1, round(64 * seconds / t))
-        runs = []
+        walls = []
         for seed in range(seeds):
             image, wall = self.render(mscene, spp, seed)
             meta = {"renderer": "mitsuba", "variant": self.variant, "spp": spp, "seed": seed,
@@ -190,8 +167,8 @@ class Mitsuba:
             with jio.atomic_path(folder / f"seed{seed}.npy") as tmp, open(tmp, "wb") as f:
                 np.save(f, image)
             jio.write_json(folder / f"seed{seed}.npy.json", meta)
-            runs.append({"spp": spp, "wall_seconds": wall})
-        return {"spp": spp, "walls": [r["wall_seconds"] for r in runs]}
+            walls.append(wall)
+        return {"spp": spp, "walls": walls}
 
 
 def main():
@@ -215,8 +192,6 @@ def main():
     mitsuba = None
     if args.mitsuba != "off":
         try:
-            from validate_mitsuba import pick_variant
-
             mitsuba = Mitsuba(pick_variant(args.mitsuba)[0])
         except ImportError:
             print("mitsuba is not installed: no Mitsuba renders")

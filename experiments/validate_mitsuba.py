@@ -140,6 +140,32 @@ def save_image(out: Path, name: str, img: np.ndarray, mi) -> list[str]:
     return [f"{name}.npy", f"{name}.exr"]
 
 
+class MitsubaDirect:
+    """Mitsuba 3 `direct` (power heuristic, one emitter + one BSDF sample) on jaxmis scenes,
+    exported with `save_scene`."""
+
+    def __init__(self, variant: str):
+        import mitsuba as mi
+
+        mi.set_variant(variant)
+        self.mi, self.variant = mi, variant
+        self.integrator = mi.load_dict({"type": "direct", "emitter_samples": 1,
+                                        "bsdf_samples": 1})
+
+    def load(self, scene):
+        with tempfile.TemporaryDirectory() as tmp:
+            save_scene(scene, Path(tmp) / "scene.xml")
+            with contextlib.redirect_stdout(io.StringIO()):
+                return self.mi.load_file(str(Path(tmp) / "scene.xml"))
+
+    def render(self, mscene, spp: int, seed: int) -> tuple[np.ndarray, float]:
+        """The image `[H, W, 3]` and the seconds it took."""
+        start = time.perf_counter()
+        image = np.array(self.mi.render(mscene, integrator=self.integrator, spp=spp,
+                                        seed=seed), np.float32)[..., :3]
+        return image, time.perf_counter() - start
+
+
 class MitsubaRunner:
     def __init__(self, mi, path: Path):
         self.mi = mi
