@@ -81,17 +81,22 @@ def _mean_and_variance(total, squares, n):
     return mean, jnp.where(n > 1, spread / jnp.maximum(n - 1, 1), jnp.nan)
 
 
-def _layout_matrix(counts: Counts, dtype) -> Array:
-    """`[S, N]`: 1/n_i where sample s is of technique i (averages per technique)."""
+def _per_technique_mean(counts: Counts, x) -> Array:
+    """`x[..., S]` averaged over each technique's samples: `[..., N]` (written out)."""
     technique = technique_index(counts)
-    one_hot = technique[:, None] == np.arange(len(counts))
-    return jnp.asarray(one_hot / np.asarray(counts), dtype)
+    return jnp.stack([_weights.reduce_last(jnp.add, x[..., technique == i], keepdims=False)
+                      / counts[i] for i in range(len(counts))], axis=-1)
+
+
+def _weighted_sum(g, f):
+    """`sum_s g[..., s] f[..., s, c]` (written out: see `weights.UNROLL_MAX`)."""
+    return _weights.reduce_last(jnp.add, jnp.swapaxes(g[..., None] * f, -1, -2),
+                                keepdims=False)
 
 
 def _mis_estimate(counts: Counts, pdfs, f, weight_fn=_weights.balance):
     """One iteration's multi-sample MIS estimate `[..., C]` with `weight_fn`."""
-    g = sample_factors(pdfs, technique_index(counts), counts, weight_fn)
-    return jnp.einsum("...s,...sc->...c", g, f)
+    return _weighted_sum(sample_factors(pdfs, technique_index(counts), counts, weight_fn), f)
 
 
 def _cv_estimate(counts: Counts, pdfs, f, alpha):
@@ -114,7 +119,7 @@ def _second_moment(counts: Counts, pdfs, f):
     mixture = jnp.sum(jnp.asarray(counts, pdfs.dtype) * pdfs, axis=-1)
     g = sample_factors(pdfs, technique_index(counts), counts) * _weights._safe_divide(
         1.0, mixture)
-    return jnp.einsum("...s,...sc->...c", g, f**2)
+    return _weighted_sum(g, f**2)
 
 
 def _fresh_alpha(counts: Counts, state: dict, previous, shrink: float):
@@ -230,7 +235,7 @@ class Heuristic(Strategy):
         own = _own(self.weights(pdfs, jnp.asarray(counts, pdfs.dtype)), technique_index(counts))
         state = _add_estimate(state, _mis_estimate(counts, pdfs, f, self.weights))
         return state | {"n": state["n"] + 1,
-                        "weight": state["weight"] + own @ _layout_matrix(counts, pdfs.dtype)}
+                        "weight": state["weight"] + _per_technique_mean(counts, own)}
 
     @functools.partial(jax.jit, static_argnums=(0, 1))
     def finalize(self, counts, state):

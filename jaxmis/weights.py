@@ -8,9 +8,29 @@ can produce such a point, so no sample ever needs a weight there). Values and gr
 finite for zero densities (double-`where`).
 """
 
+import functools
+
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
+
+#: Reductions over a technique axis at most this long are written out as elementwise ops:
+#: XLA's CPU loops reduce a short minor axis several times slower (power weights of 65,536
+#: points with 2 techniques: 1.03 ms as `jnp.max`/`jnp.sum`, 0.27 ms written out).
+UNROLL_MAX = 16
+
+
+def reduce_last(op, x, keepdims=True):
+    """`x` reduced over its last axis by the elementwise `op` (`jnp.add`, `jnp.maximum`,
+    `jnp.logical_and`), written out for a short axis (see `UNROLL_MAX`)."""
+    x = jnp.asarray(x)
+    n = x.shape[-1]
+    if n > UNROLL_MAX:
+        full = {jnp.add: jnp.sum, jnp.maximum: jnp.max, jnp.logical_and: jnp.all}[op]
+        return full(x, axis=-1, keepdims=keepdims)
+    out = functools.reduce(op, [x[..., i] for i in range(n)])
+    return out[..., None] if keepdims else out
 
 
 def _safe_divide(num, den):
@@ -20,7 +40,7 @@ def _safe_divide(num, den):
 
 
 def _normalize(scores):
-    return _safe_divide(scores, jnp.sum(scores, axis=-1, keepdims=True))
+    return _safe_divide(scores, reduce_last(jnp.add, scores))
 
 
 def balance(
@@ -49,13 +69,16 @@ def power(
     the derivative $1/c$.
     """
     q = jnp.asarray(counts) * jnp.asarray(pdfs)
-    q_max = jax.lax.stop_gradient(jnp.max(q, axis=-1, keepdims=True))
+    q_max = jax.lax.stop_gradient(reduce_last(jnp.maximum, q))
     top = (q == q_max) & (q > 0)
     ratio = jnp.where(top, 1.0 + _safe_divide(q - jax.lax.stop_gradient(q), q_max),
                       _safe_divide(q, q_max))
     pos = ratio > 0
-    scores = jnp.where(pos, jnp.where(pos, ratio, 1.0) ** beta, 0.0)
-    return _normalize(scores)
+    safe = jnp.where(pos, ratio, 1.0)
+    # an integer exponent as multiplications (XLA's CPU `pow` costs about 4x the rest)
+    raised = (jax.lax.integer_pow(safe, int(beta)) if float(beta).is_integer()
+              and 0 < beta <= 8 else safe**beta)
+    return _normalize(jnp.where(pos, raised, 0.0))
 
 
 def cutoff(
@@ -65,7 +88,7 @@ def cutoff(
 ) -> Float[Array, "... techniques"]:
     r"""Cutoff heuristic: balance among the techniques with $q_i \ge c\, q_{\max}$, others 0."""
     q = jnp.asarray(counts) * jnp.asarray(pdfs)
-    q_max = jnp.max(q, axis=-1, keepdims=True)
+    q_max = reduce_last(jnp.maximum, q)
     return _normalize(jnp.where(q >= c * q_max, q, 0.0))
 
 
@@ -84,7 +107,7 @@ def maximum(
     technique would otherwise claim the weight at its own samples (measured +4.5% bias).
     """
     q = jnp.asarray(counts) * jnp.asarray(pdfs)
-    q_max = jnp.max(q, axis=-1, keepdims=True)
+    q_max = reduce_last(jnp.maximum, q)
     return _normalize(jnp.where((q >= q_max * (1 - MAXIMUM_TIE)) & (q > 0), 1.0, 0.0))
 
 
@@ -118,7 +141,7 @@ def optimal(
     bal = balance(pdfs, counts)
     nonzero = (f != 0)[..., None]
     ratio = jnp.where(nonzero, pdfs / jnp.where(nonzero, f[..., None], 1.0), 0.0)
-    fitted = jnp.sum(alpha * ratio, axis=-1, keepdims=True)
+    fitted = reduce_last(jnp.add, alpha * ratio)
     w = alpha * ratio + bal * (1.0 - fitted)
     return jnp.where(nonzero, w, bal)
 
@@ -137,14 +160,17 @@ def optimal_contribution(
     """
     pdfs, f, alpha = jnp.asarray(pdfs), jnp.asarray(f), jnp.asarray(alpha)
     counts = jnp.asarray(counts)
-    mixture = jnp.sum(counts * pdfs, axis=-1, keepdims=True)
-    residual = f[..., None] - jnp.sum(alpha * pdfs, axis=-1, keepdims=True)
+    mixture = reduce_last(jnp.add, counts * pdfs)
+    residual = f[..., None] - reduce_last(jnp.add, alpha * pdfs)
     value = alpha / counts + _safe_divide(residual, mixture)
     return jnp.where(pdfs > 0, value, 0.0)
 
 
 def own_technique(values, technique):
-    """`values[..., s, technique[s]]`: each sample's entry for the technique that drew it."""
+    """`values[..., s, technique[s]]`: each sample's entry for the technique that drew it
+    (static slices for a short numpy `technique`, a gather otherwise)."""
+    if isinstance(technique, np.ndarray) and len(technique) <= UNROLL_MAX:
+        return jnp.stack([values[..., s, t] for s, t in enumerate(technique)], axis=-1)
     technique = jnp.asarray(technique)
     return values[..., jnp.arange(technique.shape[0]), technique]
 
@@ -192,10 +218,9 @@ def isolate_zero_samples(
     """
     pdfs = jnp.asarray(pdfs)
     f = jnp.asarray(f)
-    zero = jnp.all(f == 0, axis=-1) if f.ndim == pdfs.ndim else f == 0
-    technique = jnp.asarray(technique)
+    zero = reduce_last(jnp.logical_and, f == 0, keepdims=False) if f.ndim == pdfs.ndim else f == 0
     own = own_technique(pdfs, technique)
     own = jnp.where(own > 0, own, 1.0)
-    mine = technique[:, None] == jnp.arange(pdfs.shape[-1])
+    mine = jnp.asarray(technique)[:, None] == jnp.arange(pdfs.shape[-1])
     isolated = jnp.where(mine, own[..., None], 0.0)
     return jnp.where(zero[..., None], isolated, pdfs)

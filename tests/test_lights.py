@@ -477,3 +477,21 @@ def test_triangle_rejects_degenerate_naming_vertices():
         light = L.triangle(v0, v1, v2)
         assert light.kind == L.TRIANGLE
         np.testing.assert_allclose(light.e2, np.subtract(v2, v0))
+
+
+def test_float32_sincos_against_float64():
+    """The float32 polynomial `sincos` (used by every sampler) stays within 1.6 ulp of 1 of
+    float64 sin and cos on [-100, 100], quadrant boundaries included; float64 uses XLA's."""
+    from jaxmis.render import vec as V
+
+    grid = np.linspace(-100, 100, 400_001)
+    quadrants = np.arange(-60, 61) * (np.pi / 2)
+    a = np.concatenate([grid, quadrants, np.nextafter(quadrants, 0)]).astype(np.float32)
+    s, c = jax.jit(V.sincos)(jnp.asarray(a))
+    exact = a.astype(np.float64)
+    bound = 1.6 * np.finfo(np.float32).eps
+    assert np.max(np.abs(np.asarray(s, np.float64) - np.sin(exact))) < bound
+    assert np.max(np.abs(np.asarray(c, np.float64) - np.cos(exact))) < bound
+    s64, c64 = V.sincos(jnp.asarray(exact))
+    np.testing.assert_allclose(s64, np.sin(exact), atol=1e-15)
+    np.testing.assert_allclose(c64, np.cos(exact), atol=1e-15)

@@ -343,7 +343,7 @@ def test_image_independent_of_tiling_and_threads(intersect, monkeypatch):
     cfg = RenderConfig(strategy="power", techniques=SPHERE_MIS, spp=6, seed=3,
                        intersect=intersect)
     ref = render(SCENES["sphere"], cfg, progress=False).image
-    for kw in (dict(tile_pixels=24), dict(tile_pixels=1000, threads=1), dict(threads=2)):
+    for kw in (dict(tile_pixels=24), dict(tile_pixels=1000, threads=1), dict(threads=2, devices=2)):
         img = render(SCENES["sphere"], dataclasses.replace(cfg, **kw), progress=False).image
         np.testing.assert_allclose(img, ref, rtol=1e-6, atol=1e-9, err_msg=str(kw))
     if intersect == "embree":

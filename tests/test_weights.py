@@ -130,3 +130,31 @@ def test_heuristic_gradients_match_finite_differences(key):
         check_grads(lambda p: HEURISTICS[name](p, COUNTS)[:, 0], (p,), order=1, modes=["rev"])
     f = jnp.array([1.0, 2.0, -0.5, 3.0])
     check_grads(lambda a: weights.optimal(p, f, a, COUNTS), (jnp.array([0.3, -0.2, 0.5]),), order=1)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, weights.UNROLL_MAX + 1])
+def test_written_out_reductions_match_numpy(n, key):
+    """`reduce_last` (written out up to UNROLL_MAX, jnp beyond) and the static-slice
+    `own_technique` give numpy's sum, max, all and fancy-index results."""
+    x = np.asarray(jax.random.normal(key, (5, 4, n)))
+    np.testing.assert_allclose(weights.reduce_last(jnp.add, x), x.sum(-1, keepdims=True),
+                               rtol=1e-6)
+    np.testing.assert_array_equal(weights.reduce_last(jnp.maximum, x, keepdims=False),
+                                  x.max(-1))
+    np.testing.assert_array_equal(weights.reduce_last(jnp.logical_and, x > -1, keepdims=False),
+                                  np.all(x > -1, -1))
+    technique = np.arange(4) % n
+    expected = x[:, np.arange(4), technique]
+    np.testing.assert_array_equal(weights.own_technique(x, technique), expected)
+    np.testing.assert_array_equal(weights.own_technique(x, jnp.asarray(technique)), expected)
+
+
+def test_power_integer_exponent_matches_general_power(key):
+    """beta = 2 (multiplied out) against beta = 2 + 1e-9 (XLA's pow) and the definition."""
+    p = jax.random.uniform(key, (64, 3)) * jnp.array([1.0, 1e-3, 10.0])
+    counts = jnp.array([1.0, 2.0, 1.0])
+    q = np.asarray(counts * p, np.float64)
+    definition = q**2 / np.sum(q**2, -1, keepdims=True)
+    np.testing.assert_allclose(weights.power(p, counts, 2.0), definition, rtol=1e-5)
+    np.testing.assert_allclose(weights.power(p, counts, 2.0), weights.power(p, counts, 2.0 + 1e-9),
+                               rtol=1e-5)

@@ -24,6 +24,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
 
 from .._fusion import materialize
@@ -347,9 +348,10 @@ def stack_evaluation(parts) -> Evaluation:
     fs, pdf_rows, _ = parts
     f = jnp.stack([jnp.stack(c, axis=-1) for c in fs], axis=1)
     pdfs = jnp.stack([jnp.stack(r, axis=-1) for r in pdf_rows], axis=1)
-    good = jnp.all(jnp.isfinite(f), axis=-1) & jnp.all(jnp.isfinite(pdfs), axis=-1)
+    good = jnp.stack([functools.reduce(jnp.logical_and, [jnp.isfinite(a) for a in (*c, *r)])
+                      for c, r in zip(fs, pdf_rows)], axis=-1)
     f = jnp.where(good[..., None], f, 0.0)
     pdfs = jnp.where(good[..., None], pdfs, 0.0)
     # occluded, failed and dropped samples: only their own technique has density there
-    pdfs = isolate_zero_samples(pdfs, f, jnp.arange(pdfs.shape[1]))
+    pdfs = isolate_zero_samples(pdfs, f, np.arange(pdfs.shape[1]))
     return Evaluation(f, pdfs, ~good)

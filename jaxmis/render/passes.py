@@ -13,12 +13,12 @@ Two ways through an item:
   Embree finds triangle hits; the shading kernel adds sphere hits (intersected in the
   kernel), samples and emits the technique rays; Embree traces them; the evaluation kernel
   adds sphere hits and occlusion. Several items are in flight on worker threads (Embree and
-  XLA both release the GIL, and XLA runs a kernel on one core), so Embree overlaps kernels.
+  XLA both release the GIL), so Embree overlaps kernels.
 
-XLA runs one computation on one core, so the pipeline splits each item's samples over the
-CPU devices (`jax_num_cpu_devices`, set to the core count when this module is imported before
-JAX starts): one compiled program, its halves on both cores; the strategy's updates follow
-the samples' sharding.
+XLA's CPU runtime splits each fused loop of a computation over the cores by itself. The
+pipeline can also split each item's samples over several CPU devices (`jax_num_cpu_devices`,
+set to the core count when this module is imported before JAX starts; the strategy's updates
+follow the samples' sharding), which on 2 cores measured 4-10% slower than one device.
 
 `Pipeline.run` yields one `ItemResult` (a tile's passes of one kernel call, stacked) per
 finished work item, in pass order per tile.
@@ -236,15 +236,25 @@ def _finish(parts, sh, *, npasses: int, devices: int, num_materials: int, num_li
         a = a.reshape(devices, npasses, -1, *a.shape[1:]).swapaxes(0, 1)
         return a.reshape(npasses, -1, *a.shape[3:])
 
-    rows = jnp.arange(npasses)[:, None]
-    materials = jnp.zeros((npasses, num_materials), jnp.int32).at[
-        rows, per_pass(sh.material)].add(per_pass(by_material))
-    lights = jnp.zeros((npasses, num_lights), jnp.int32).at[
-        rows[..., None], per_pass(jnp.maximum(blame, 0))].add(per_pass(by_light))
-    lights = lights.at[rows, per_pass(jnp.maximum(sh.emitter, 0))].add(per_pass(emission_bad))
-    pixels = per_pass(jnp.sum(ev.bad, -1, dtype=jnp.int32) + emission_bad)
+    def histograms(by_material, by_light, emission_bad):
+        rows = jnp.arange(npasses)[:, None]
+        materials = jnp.zeros((npasses, num_materials), jnp.int32).at[
+            rows, per_pass(sh.material)].add(per_pass(by_material))
+        lights = jnp.zeros((npasses, num_lights), jnp.int32).at[
+            rows[..., None], per_pass(jnp.maximum(blame, 0))].add(per_pass(by_light))
+        return materials, lights.at[rows, per_pass(jnp.maximum(sh.emitter, 0))].add(
+            per_pass(emission_bad))
+
+    def none(*_):
+        return (jnp.zeros((npasses, num_materials), jnp.int32),
+                jnp.zeros((npasses, num_lights), jnp.int32))
+
+    # the scatters cost as much as the rest of this kernel: only where something was dropped
+    pixel_bad = jnp.sum(ev.bad, -1, dtype=jnp.int32) + emission_bad
+    materials, lights = jax.lax.cond(jnp.any(pixel_bad > 0), histograms, none, by_material,
+                                     by_light, emission_bad)
     return (Evaluation(per_pass(ev.f), per_pass(ev.pdfs), per_pass(ev.bad)),
-            per_pass(emission), NonFinite(pixels, materials, lights))
+            per_pass(emission), NonFinite(per_pass(pixel_bad), materials, lights))
 
 
 def _static(p: PreparedScene, npasses: int, devices: int = 1) -> Static:
@@ -307,17 +317,17 @@ class Pipeline:
     - `total_passes`: the passes `run` will be asked for, if known: calls then take equal
       numbers of passes (one compiled shape).
     - `sync`: block after every stage, so that `timing` attributes time to stages (slower).
-    - `devices`: CPU devices to split the samples over (default all).
+    - `devices`: CPU devices to split the samples over.
     """
 
     def __init__(self, prepared: PreparedScene, seed: int, tile_pixels: int, *,
                  total_passes: int | None = None, in_flight: int = IN_FLIGHT, sync=False,
-                 devices: int | None = None, arrays: SceneArrays | None = None):
+                 devices: int = 1, arrays: SceneArrays | None = None):
         self.p, self.arrays = prepared, arrays if arrays is not None else prepared.arrays
         cam = prepared.camera
         self.num_pixels = cam.num_pixels
         cpus = jax.devices("cpu")
-        n_dev = max(1, min(devices or len(cpus), len(cpus),
+        n_dev = max(1, min(devices, len(cpus),
                            -(-self.num_pixels // MIN_DEVICE_PIXELS)))
         self.tile = -(-min(tile_pixels, self.num_pixels) // n_dev) * n_dev
         self.n_tiles = -(-self.num_pixels // self.tile)

@@ -67,7 +67,10 @@ class RenderConfig:
     resolution: tuple[int, int] | None = None  # (width, height)
     tile_pixels: int = 1 << 16
     layers: bool = False
-    threads: int | None = None
+    threads: int | None = None  # Embree's worker threads (default: the CPUs available)
+    # CPU devices a kernel call's samples are split over. XLA already runs each kernel on
+    # all cores; on 2 cores one device was 4-10% faster than two.
+    devices: int = 1
     intersect: str = "auto"  # 'kernel' (small scenes), 'embree' or 'auto' (by triangle count)
     max_nonfinite: float = 1e-3  # fraction of non-finite samples above which render() raises
     camera_jitter: bool = True  # diagnostics: see above
@@ -185,7 +188,7 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
         training = train_selection(prepared, passes=config.selection_training,
                                    tile=config.selection_tile, floor=config.selection_floor,
                                    seed=config.seed, chunk_pixels=config.tile_pixels,
-                                   threads=config.threads)
+                                   devices=config.devices)
         arrays = arrays._replace(selection=jnp.asarray(training.pmf, dtype))
     training_seconds = training.stats["seconds"] if trained else 0.0
     key = checkpoint_key(scene, config, prepared, arrays)
@@ -198,7 +201,7 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
         if config.time_budget is None and start_passes > spp:
             raise ValueError(f"resume: {resume} holds {start_passes} passes, more than spp "
                              f"= {spp}")
-    pipeline = Pipeline(prepared, config.seed, config.tile_pixels, devices=config.threads,
+    pipeline = Pipeline(prepared, config.seed, config.tile_pixels, devices=config.devices,
                         total_passes=(max(spp - start_passes, 1)
                                       if config.time_budget is None else None), arrays=arrays)
     tile, n_tiles = pipeline.tile, pipeline.n_tiles

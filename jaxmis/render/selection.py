@@ -88,15 +88,15 @@ def tile_pmf(contributions: np.ndarray, width: int, height: int, tile: int,
 
 
 def train_selection(prepared: PreparedScene, *, passes: int, tile: int, floor: float,
-                    seed: int, chunk_pixels: int, threads: int | None = None) -> TrainedSelection:
+                    seed: int, chunk_pixels: int, devices: int = 1) -> TrainedSelection:
     """Run the training passes over the film (`chunk_pixels` pixels per kernel call, split
-    over `threads` CPU devices) and return the trained pmf; `prepared` must have uniform
+    over `devices` CPU devices) and return the trained pmf; `prepared` must have uniform
     selection."""
     cam = prepared.camera
     num_pixels = cam.num_pixels
     chunk = min(chunk_pixels, num_pixels)
     cpus = jax.devices("cpu")
-    devices = max(1, min(threads or len(cpus), len(cpus), -(-chunk // MIN_DEVICE_PIXELS)))
+    devices = max(1, min(devices, len(cpus), -(-chunk // MIN_DEVICE_PIXELS)))
     chunk = -(-chunk // devices) * devices
     split = NamedSharding(Mesh(np.array(cpus[:devices]), ("k",)), PartitionSpec("k"))
     # the last chunk repeats the last pixel (one compiled shape); only real pixels count
