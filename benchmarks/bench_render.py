@@ -32,7 +32,7 @@ from jaxmis.geometry.inkernel import closest_hits, triangle_rows
 from jaxmis.io import run_metadata, write_json, write_text
 from jaxmis.mitsuba import load_scene
 from jaxmis.render import passes as P
-from jaxmis.render.prepare import IN_KERNEL_MAX_TRIANGLES, prepare
+from jaxmis.render.prepare import IN_KERNEL_MAX_ROWS, prepare
 from jaxmis.render.render import RenderConfig, render
 from jaxmis.render.rng import seed_word
 
@@ -88,18 +88,19 @@ def ceiling(name, width=256, height=256) -> dict:
             tracer = RayTracer(p.tracer.mesh, None, threads=threads, chunk_size=1 << 14)
             row[f"closest_{threads}t"] = k / _best(lambda: tracer.triangle_hits(o, d))
             row[f"occluded_{threads}t"] = k / _best(lambda: tracer.triangles_occluded(o, d, tmax))
-    arrays = p.arrays
-    rows = triangle_rows(arrays.vertices, arrays.faces)
+    arrays = p.arrays  # the in-kernel loop's rows as an in-kernel render makes them
+    rows = triangle_rows(arrays.vertices, arrays.faces,
+                         prepare(scene, _config(scene, intersect="kernel")).triangles)
     oc, dc = tuple(jnp.asarray(o[:, i]) for i in range(3)), tuple(jnp.asarray(d[:, i])
                                                                    for i in range(3))
     loop = jax.jit(lambda rows, oc, dc: closest_hits(
         rows, arrays.centers, arrays.radii, [(oc, dc, jnp.full(k, jnp.inf), None)]))
-    row["in_kernel_1t"] = k / _best(lambda: jax.block_until_ready(loop(rows, oc, dc)))
+    row["in_kernel"] = k / _best(lambda: jax.block_until_ready(loop(rows, oc, dc)))
     if p.tracer.num_triangles:
         threads = p.tracer.threads
         row["embree_samples_per_s"] = 1 / (2 / row[f"closest_{threads}t"]
                                            + 1 / row[f"occluded_{threads}t"])
-    row["in_kernel_samples_per_s"] = row["in_kernel_1t"] / 3
+    row["in_kernel_samples_per_s"] = row["in_kernel"] / 3
     return row
 
 
@@ -233,18 +234,18 @@ def markdown(res) -> str:
              "a sample = one camera ray + one BSDF + one light sample.", "",
              "## Ceiling (camera rays at 256x256)", "",
              "| scene | tris | spheres | Embree closest 1t / all | occluded 1t / all | "
-             "in-kernel loop 1t | Embree 3-ray samples/s | in-kernel 3-ray samples/s |",
+             "in-kernel loop (all cores) | Embree 3-ray samples/s | in-kernel 3-ray samples/s |",
              "|---|---|---|---|---|---|---|---|"]
     for c in res["ceiling"]:
         t = [k for k in c if k.startswith("closest_")]
         emb = (f"{m(c[t[0]])} / {m(c[t[-1]])}", f"{m(c[t[0].replace('closest', 'occluded')])}"
                f" / {m(c[t[-1].replace('closest', 'occluded')])}") if t else ("-", "-")
         lines.append(f"| {c['scene']} | {c['triangles']} | {c['spheres']} | {emb[0]} | "
-                     f"{emb[1]} | {m(c['in_kernel_1t'])} | "
+                     f"{emb[1]} | {m(c['in_kernel'])} | "
                      f"{m(c['embree_samples_per_s']) if t else '-'} | "
                      f"{m(c['in_kernel_samples_per_s'])} |")
-    lines += ["", f"In-kernel intersection up to {IN_KERNEL_MAX_TRIANGLES} triangles "
-              "(`prepare.IN_KERNEL_MAX_TRIANGLES`).", ""]
+    lines += ["", f"In-kernel intersection up to {IN_KERNEL_MAX_ROWS} rows (a triangle, or "
+              "two forming a parallelogram; `prepare.IN_KERNEL_MAX_ROWS`).", ""]
     for name, b in res["budget"].items():
         lines += [f"## Budget: {name} 256x256, ms per pass (stages blocked on, one device)", "",
                   "| stage | " + " | ".join(b) + " |", "|---|" + "---|" * len(b)]

@@ -76,8 +76,8 @@ def power(
     pos = ratio > 0
     safe = jnp.where(pos, ratio, 1.0)
     # an integer exponent as multiplications (XLA's CPU `pow` costs about 4x the rest)
-    raised = (jax.lax.integer_pow(safe, int(beta)) if float(beta).is_integer()
-              and 0 < beta <= 8 else safe**beta)
+    static = isinstance(beta, int | float) and float(beta).is_integer() and 0 < beta <= 8
+    raised = jax.lax.integer_pow(safe, int(beta)) if static else safe**beta
     return _normalize(jnp.where(pos, raised, 0.0))
 
 

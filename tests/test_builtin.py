@@ -6,7 +6,7 @@ import pytest
 from jaxmis.geometry import PerspectiveCamera, RayTracer, Spheres, merge
 from jaxmis.render.bsdf import CONDUCTOR, LAMBERTIAN, PLASTIC, Material, MaterialTable
 from jaxmis.render.builtin import BUILTIN_SCENES, VEACH_RADII, builtin_scene
-from jaxmis.render.prepare import IN_KERNEL_MAX_TRIANGLES, prepare
+from jaxmis.render.prepare import IN_KERNEL_MAX_ROWS, prepare
 from jaxmis.render.render import RenderConfig
 from jaxmis.render.scene import AreaEmitter, Scene, Sensor, Shape
 
@@ -313,7 +313,7 @@ def test_boards_horizon_orientations_and_little_shadowing():
     light, boards, normals = _boards(scene)
     assert light.rectangle and light.mesh.face_normals()[0] @ [0, -1, 0] > 0.999
     triangles = sum(s.mesh.num_faces for s in scene.shapes)
-    assert triangles <= IN_KERNEL_MAX_TRIANGLES
+    assert triangles <= IN_KERNEL_MAX_ROWS
     assert prepare(scene, RenderConfig()).in_kernel
     cosines = normals[:, 1]
     # parallel to the light, perpendicular to it, and every tilt between

@@ -399,3 +399,65 @@ def test_camera_pixels():
     _, corner = cam.generate_rays(jnp.array([5]), jnp.array([[1.0, 1.0]]))
     _, film = cam.film_rays(jnp.array([[2 / 4, 2 / 3]]))
     np.testing.assert_allclose(np.asarray(corner), np.asarray(film), atol=1e-6)
+
+
+# ---------------------------------------------------------------------------- in-kernel loop
+
+
+def _quad_scene():
+    """A rotated cube, a sheared rectangle, a kite (two triangles, not a parallelogram) and
+    a lone triangle, plus two spheres."""
+    from jaxmis.geometry.inkernel import pair_parallelograms
+
+    kite = g.TriangleMesh([[2, 0, 0], [3, 0.5, 0], [2, 2, 0.2], [1, 0.5, 0]],
+                          [[0, 1, 2], [0, 2, 3]])
+    lone = g.TriangleMesh([[-2, -2, 1], [-1, -2, 1.5], [-2, -1, 2]], [[0, 1, 2]])
+    meshes = [g.cube(g.compose(g.rotate([1, 1, 0], 30), g.translate([0, 0, 2]))),
+              g.rectangle(g.compose(g.matrix([[1, 0.4, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0],
+                                               [0, 0, 0, 1]]), g.translate([0, 0, -1]))),
+              kite, lone]
+    mesh, _ = g.merge(meshes)
+    spheres = g.Spheres([[1.5, 1.5, 2.5], [-1.5, 0.5, 0.0]], [0.5, 0.7])
+    key = np.zeros(mesh.num_faces, bool)
+    key[12] = True  # the rectangle's first triangle "emits": it must not pair with its twin
+    return mesh, spheres, pair_parallelograms(mesh.vertices, mesh.faces, np.zeros_like(key)), \
+        pair_parallelograms(mesh.vertices, mesh.faces, key)
+
+
+def test_parallelogram_pairing():
+    mesh, _, layout, keyed = _quad_scene()
+    assert len(layout.quads) == 7 and sorted(layout.singles) == [14, 15, 16]  # cube, rectangle
+    assert len(keyed.quads) == 6 and sorted(keyed.singles) == [12, 13, 14, 15, 16]
+    v = mesh.vertices
+    for a, b, y, x, z in layout.quads:  # a = (y, x, z); b completes the parallelogram
+        assert {y, x, z} == set(mesh.faces[a])
+        w = (set(mesh.faces[b]) - {x, z}).pop()
+        np.testing.assert_allclose(v[w], v[x] + v[z] - v[y], atol=1e-12)
+
+
+@pytest.mark.parametrize("paired", [True, False])
+def test_in_kernel_hits_match_embree(paired):
+    """The in-kernel loop, with parallelogram rows or one row per triangle, finds Embree's
+    closest primitive and t, and its occlusion agrees with Embree's."""
+    from jaxmis.geometry.inkernel import closest_hits, triangle_rows
+
+    mesh, spheres, layout, _ = _quad_scene()
+    rng = np.random.default_rng(7)
+    o = rng.uniform(-4, 4, (4000, 3)) + [0, 0, 6]
+    d = (rng.uniform(-2.5, 2.5, (4000, 3)) + [0, 0, 1] - o) * rng.uniform(0.3, 2, (4000, 1))
+    tracer = g.RayTracer(mesh, spheres, threads=1)
+    ref = tracer.closest_hit(o, d)
+    assert 0.3 < np.mean(ref.prim >= 0) < 0.9 and np.any(ref.prim >= mesh.num_faces)
+    rows = triangle_rows(mesh.vertices, mesh.faces, layout if paired else None)
+    tmax = np.where(np.isfinite(ref.t), ref.t * rng.choice([0.5, 1.5], len(o)), 10.0)
+    comps = [jnp.asarray(a[:, i]) for a in (o, d) for i in range(3)]
+    (t, prim), (_, blocker) = closest_hits(
+        rows, jnp.asarray(spheres.centers), jnp.asarray(spheres.radii),
+        [(comps[:3], comps[3:], jnp.full(len(o), jnp.inf), None),
+         (comps[:3], comps[3:], jnp.asarray(tmax), None)])
+    prim, t = np.asarray(prim), np.asarray(t)
+    same = prim == ref.prim
+    assert np.sum(~same) <= 4, f"{np.sum(~same)} of {len(o)} rays disagree"
+    np.testing.assert_allclose(t[same & (prim >= 0)], ref.t[same & (prim >= 0)], rtol=1e-4)
+    blocked = tracer.occluded(o, d, tmax)
+    assert np.sum((np.asarray(blocker) >= 0) != blocked) <= 4

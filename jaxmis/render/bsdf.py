@@ -646,8 +646,14 @@ def sample(p: MaterialParams, wi: Vec3, u1: Array, u2: tuple[Array, Array]) -> t
     lobe with probability `prob_specular(t_i)` (Mitsuba's rule) chosen by `u1`, else the
     diffuse lobe.
     """
-    wo = materialize(_sample_direction, p, wi, u1, *u2)
+    wo = sample_direction(p, wi, u1, u2)
     return wo, pdf(p, wi, wo)
+
+
+def sample_direction(p: MaterialParams, wi: Vec3, u1: Array, u2: tuple[Array, Array]) -> Vec3:
+    """The direction `sample` draws, without its density (where that is 0, `wo` is a
+    direction the BSDF cannot produce: a caller without the density must check it)."""
+    return materialize(_sample_direction, p, wi, u1, *u2)
 
 
 def _sample_direction(p: MaterialParams, wi: Vec3, u1: Array, ux: Array, uy: Array) -> Vec3:

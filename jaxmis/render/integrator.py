@@ -135,7 +135,8 @@ class Shading(NamedTuple):
     light: tuple[Array, ...]  # [S] sampled light per light slot (-1 for BSDF slots)
     light_point: tuple[Vec3, ...]  # [S] sampled light points
     light_dist: tuple[Array, ...]  # [S]
-    ok: tuple[Array, ...]  # [S] the sample exists (pdf > 0)
+    ok: tuple[Array, ...]  # [S] the sample exists (light slots: pdf > 0; BSDF slots: a
+    # finite direction, whose density `evaluate` checks)
     pixel: Array | None  # [K] the samples' pixels (for a per-pixel selection pmf)
 
 
@@ -218,13 +219,13 @@ def shade(scene: SceneArrays, techniques: TechniqueSet, origins: Vec3, dirs: Vec
     directions, light, points, dists, oks = [], [], [], [], []
     for s, (name, bound) in enumerate(zip(techniques.names, techniques.lights)):
         u0, u1, u2 = (u[RANDOMS_PER_SLOT * s + i] for i in range(RANDOMS_PER_SLOT))
-        if name == BSDF:
-            wo, pdf = B.sample(material, wi, u0, (u1, u2))
-            directions.append(to_world(frame, wo))
+        if name == BSDF:  # its density comes with `evaluate`'s (a zero one fails there)
+            wo = to_world(frame, B.sample_direction(material, wi, u0, (u1, u2)))
+            directions.append(wo)
             light.append(jnp.full(prim.shape, -1, jnp.int32))
             points.append(Vec3(zero, zero, zero))
             dists.append(zero)
-            oks.append(valid & (pdf > 0))
+            oks.append(functools.reduce(jnp.logical_and, [valid, *map(jnp.isfinite, wo)]))
             continue
         if bound is None:
             idx = (L.select_light(scene.selection, u0)[0] if scene.selection.ndim == 1
@@ -313,8 +314,8 @@ def evaluate(scene: SceneArrays, techniques: TechniqueSet, sh: Shading, hit_prim
             light, y = sh.light[s], sh.light_point[s]
             seen = sh.ok[s] & visible[s]
         radiance = _emission(scene, techniques, light, w, y, seen)
-        value, p_bsdf = B.eval_pdf(material, sh.wi, to_local(frame, w))
-        keep = sh.ok[s] & sh.valid
+        value, p_bsdf = materialize(B.eval_pdf, material, sh.wi, to_local(frame, w))
+        keep = sh.ok[s] & sh.valid & ((p_bsdf > 0) if name == BSDF else True)
         fs.append(RGB(*(jnp.where(keep, c, 0.0) for c in V.rgb_mul(radiance, value))))
         # first hit: a light technique's density is that of the light `light` times its
         # probability under the slot's selection; the density is shared by the slots of

@@ -37,7 +37,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ..geometry.camera import pixel_rays
-from ..geometry.inkernel import closest_hits, triangle_rows
+from ..geometry.inkernel import Rows, TriangleLayout, closest_hits, triangle_rows
 from .integrator import (
     BSDF,
     RANDOMS_PER_SLOT,
@@ -81,6 +81,7 @@ class Static(NamedTuple):
     devices: int = 1  # the samples are split in this many equal shards, one per device
     camera_jitter: bool = True  # diagnostics (`RenderConfig`)
     visibility: bool = True
+    triangles: TriangleLayout | None = None  # in-kernel rows (`PreparedScene.triangles`)
 
 
 class NonFinite(NamedTuple):
@@ -134,7 +135,7 @@ def _samples(cam, seed, pass0, pixels, st: Static):
 @functools.partial(jax.jit, static_argnames="st")
 def _camera_hits(arrays: SceneArrays, cam, seed, pass0, pixels, *, st: Static):
     o, d, _ = _samples(cam, seed, pass0, pixels, st)
-    rows = triangle_rows(arrays.vertices, arrays.faces)
+    rows = triangle_rows(arrays.vertices, arrays.faces, st.triangles)
     inf = jnp.full(o.x.shape, jnp.inf, o.x.dtype)
     return closest_hits(rows, arrays.centers, arrays.radii, [(o, d, inf, None)])[0][1]
 
@@ -145,16 +146,18 @@ def _shade(arrays: SceneArrays, cam, seed, pass0, pixels, prim, *, st: Static):
     return shade(arrays, st.techniques, o, d, prim, u, _sample_pixels(pixels, st))
 
 
-def _technique_geometry(arrays: SceneArrays, rows, st: Static):
+def _technique_geometry(arrays: SceneArrays, rows: Rows | None, st: Static):
     """Triangle rows (None: Embree's) and sphere radii that technique rays intersect: all, or
     without `st.visibility` the emitters' only (zero edges fail the determinant test, a NaN
-    radius has no root)."""
+    radius has no root; the triangles of a row are both emitters or neither)."""
     if st.visibility:
         return rows, arrays.radii
     emits = arrays.prim_light >= 0
     num_tri = arrays.faces.shape[0]
     if rows is not None:
-        rows = jnp.where(emits[:num_tri, None], rows, 0.0)
+        rows = rows._replace(
+            quads=jnp.where(emits[rows.quad_ids[:, 0], None], rows.quads, 0.0),
+            singles=jnp.where(emits[rows.single_ids, None], rows.singles, 0.0))
     return rows, jnp.where(emits[num_tri:], arrays.radii, jnp.nan)
 
 
@@ -162,7 +165,8 @@ def _technique_geometry(arrays: SceneArrays, rows, st: Static):
 def _technique_hits(arrays: SceneArrays, sh, *, st: Static):
     """In-kernel hits of the technique rays: `(hit_prim, visible)`, `[S, K]` each."""
     rays = rays_of(sh, st.techniques, st.eps)
-    rows, radii = _technique_geometry(arrays, triangle_rows(arrays.vertices, arrays.faces), st)
+    rows, radii = _technique_geometry(
+        arrays, triangle_rows(arrays.vertices, arrays.faces, st.triangles), st)
     hits = closest_hits(rows, arrays.centers, radii, [(o, d, tmax, None) for o, d, tmax in rays])
     return jnp.stack([p for _, p in hits]), jnp.stack([p < 0 for _, p in hits])
 
@@ -259,7 +263,7 @@ def _finish(parts, sh, *, npasses: int, devices: int, num_materials: int, num_li
 
 def _static(p: PreparedScene, npasses: int, devices: int = 1) -> Static:
     return Static(p.techniques, p.tracer.epsilon, p.camera.width, p.camera.height, npasses,
-                  devices, p.camera_jitter, p.visibility)
+                  devices, p.camera_jitter, p.visibility, p.triangles)
 
 
 def _put(like, a, slot_axis=False):

@@ -7,15 +7,17 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..geometry import PerspectiveCamera, RayTracer, Spheres, TriangleMesh, merge
+from ..geometry.inkernel import TriangleLayout, pair_parallelograms
 from . import bsdf as B
 from . import lights as L
 from .integrator import SceneArrays, TechniqueSet
 from .scene import Scene
 
 INTERSECT = ("auto", "kernel", "embree")
-#: Up to this many triangles, `intersect='auto'` loops over the primitives inside the kernels
-#: (spheres always are); beyond, Embree is faster (measured: benchmarks/bench_budget.py).
-IN_KERNEL_MAX_TRIANGLES = 48
+#: Up to this many rows (a triangle, or two forming a parallelogram), `intersect='auto'`
+#: loops over the primitives inside the kernels (spheres always are); beyond, Embree is
+#: faster (measured: benchmarks/bench_render.py).
+IN_KERNEL_MAX_ROWS = 48
 
 
 @dataclasses.dataclass(frozen=True)
@@ -33,6 +35,8 @@ class PreparedScene:
     visibility: bool = True
     # visibility off, Embree path: a tracer over the emitting triangles and their global ids
     emitter_tracer: tuple[RayTracer, np.ndarray] | None = None
+    # in-kernel path: triangle pairs forming parallelograms, each tested once per ray
+    triangles: TriangleLayout | None = None
 
 
 def _lights_of(shape) -> list:
@@ -111,8 +115,13 @@ def prepare(scene: Scene, config, dtype=jnp.float32) -> PreparedScene:
                                scene.sensor.to_world)
     if config.intersect not in INTERSECT:
         raise ValueError(f"intersect {config.intersect!r}: expected one of {', '.join(INTERSECT)}")
+    emits = prim_light[:num_tri] >= 0
+    # pairing is a Python loop: only for meshes small enough to pay
+    layout = (pair_parallelograms(mesh_v, mesh_f, emits) if num_tri <= 2 * IN_KERNEL_MAX_ROWS
+              else None)
+    rows = len(layout.quads) + len(layout.singles) if layout else num_tri
     in_kernel = (config.intersect == "kernel" or config.intersect == "auto"
-                 and num_tri <= IN_KERNEL_MAX_TRIANGLES)
+                 and rows <= IN_KERNEL_MAX_ROWS)
     users = [[] for _ in materials]
     for s in scene.shapes:
         users[material_id[s.material]].append(_shape_name(s, scene))
@@ -122,6 +131,7 @@ def prepare(scene: Scene, config, dtype=jnp.float32) -> PreparedScene:
         faces = np.flatnonzero(prim_light[:num_tri] >= 0).astype(np.int32)
         mesh = TriangleMesh(merged.vertices, merged.faces[faces]) if meshes else None
         emitter_tracer = (RayTracer(mesh, threads=config.threads, chunk_size=1 << 14), faces)
+    triangles = layout if in_kernel else None
     return PreparedScene(tracer, arrays, camera, techniques, in_kernel, material_names,
                          tuple(light_names), config.camera_jitter, config.visibility,
-                         emitter_tracer)
+                         emitter_tracer, triangles)
