@@ -52,22 +52,28 @@ def accumulate_system(
     """
     pdfs = jnp.asarray(pdfs)
     f = jnp.asarray(f, dtype=pdfs.dtype)
-    technique = jnp.asarray(technique)
     counts = jnp.asarray(counts, dtype=pdfs.dtype)
     if heuristic not in ("balance", "power"):
         raise ValueError(f"heuristic must be 'balance' or 'power', got {heuristic!r}")
     weight_fn = (_weights.balance if heuristic == "balance"
                  else functools.partial(_weights.power, beta=beta))
-    mixture = jnp.sum(counts * pdfs, axis=-1)
+    mixture = _weights.reduce_last(jnp.add, counts * pdfs, keepdims=False)
     g = _weights.sample_factors(pdfs, technique, counts, weight_fn) * _weights._safe_divide(
         1.0, mixture)
     gp = g[..., None] * pdfs
-    A = jnp.einsum("...si,...sk->...ik", gp, pdfs)
-    if f.ndim == pdfs.ndim:
-        b = jnp.einsum("...si,...sc->...ic", gp, f)
-    else:
-        b = jnp.einsum("...si,...s->...i", gp, f)
+    A = _sample_outer_sum(gp, pdfs)
+    b = _sample_outer_sum(gp, f) if f.ndim == pdfs.ndim else _sample_outer_sum(
+        gp, f[..., None])[..., 0]
     return A, b
+
+
+def _sample_outer_sum(x, y):
+    """`sum_s x[..., s, i] y[..., s, k]`, written out over a short sample axis (see
+    `weights.UNROLL_MAX`: XLA's CPU contraction of short axes is several times slower)."""
+    if x.shape[-2] > _weights.UNROLL_MAX:
+        return jnp.einsum("...si,...sk->...ik", x, y)
+    return functools.reduce(jnp.add, [x[..., s, :, None] * y[..., s, None, :]
+                                      for s in range(x.shape[-2])])
 
 
 def default_rtol(dtype) -> float:
