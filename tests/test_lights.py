@@ -495,3 +495,22 @@ def test_float32_sincos_against_float64():
     s64, c64 = V.sincos(jnp.asarray(exact))
     np.testing.assert_allclose(s64, np.sin(exact), atol=1e-15)
     np.testing.assert_allclose(c64, np.cos(exact), atol=1e-15)
+
+
+@pytest.mark.parametrize("n", [1, 2, 5, 16, 17, 40])
+def test_selection_index_and_take_match_numpy(n):
+    """The written-out selection and table reads (n <= SELECT_MAX_ROWS) and the searchsorted
+    and gather ones (larger n) agree with numpy, ties at the cdf's steps included."""
+    from jaxmis.render import vec as V
+
+    rng = np.random.default_rng(n)
+    pmf = rng.random(n) * (rng.random(n) > 0.2) + 1e-3
+    cdf = np.cumsum(jnp.asarray(pmf)) / np.cumsum(jnp.asarray(pmf))[-1]
+    u = np.concatenate([rng.random(5000), np.asarray(cdf[:-1])])
+    idx, prob, _ = L.select_light(jnp.asarray(pmf), jnp.asarray(u))
+    expected = np.clip(np.searchsorted(np.asarray(cdf), u, side="right"), 0, n - 1)
+    np.testing.assert_array_equal(np.asarray(idx), expected)
+    np.testing.assert_array_equal(np.asarray(prob), pmf[expected])
+    table = jnp.asarray(rng.random(n))
+    np.testing.assert_array_equal(np.asarray(V.take(table, jnp.asarray(expected))),
+                                  np.asarray(table)[expected])

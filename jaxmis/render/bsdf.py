@@ -463,7 +463,8 @@ class MaterialTable(NamedTuple):
     def gather(self, ids: Array) -> MaterialParams:
         """Per-sample parameters for material ids `ids` (`[K]` int)."""
         p = self.params
-        upd = {name: jax.tree.map(lambda a: a[ids], getattr(p, name)) for name in _BATCHED}
+        upd = {name: jax.tree.map(lambda a: V.take(a, ids), getattr(p, name))
+               for name in _BATCHED}
         return dataclasses.replace(p, **upd)
 
     def __len__(self) -> int:

@@ -189,7 +189,7 @@ def _surface(scene: SceneArrays, prim, origins: Vec3, dirs: Vec3):
 
 
 def _prim_lookup(table, prim):
-    return jnp.where(prim >= 0, table[jnp.maximum(prim, 0)], -1)
+    return jnp.where(prim >= 0, V.take(table, jnp.maximum(prim, 0)), -1)
 
 
 def _emission(scene: SceneArrays, techniques, light, w: Vec3, y: Vec3, valid) -> RGB:
@@ -331,11 +331,12 @@ def evaluate(scene: SceneArrays, techniques: TechniqueSet, sh: Shading, hit_prim
                     scene, techniques, light,
                     lambda params: L.pdf(name_j, params, sh.x, sh.n, w, y)), light, w, y)
             if bound_j is None:
-                weight = (scene.selection[at] if scene.selection.ndim == 1
+                weight = (V.take(scene.selection, at) if scene.selection.ndim == 1
                           else scene.selection[sh.pixel, at])
             else:
                 start, stop = techniques.groups[bound_j]
-                weight = jnp.where((light >= start) & (light < stop), scene.group_pmf[at], 0.0)
+                weight = jnp.where((light >= start) & (light < stop),
+                                   V.take(scene.group_pmf, at), 0.0)
             row.append(jnp.where(keep & (light >= 0), weight * densities[name_j], 0.0))
         pdf_rows.append(tuple(row))
         light_finite = functools.reduce(jnp.logical_and, [

@@ -191,7 +191,7 @@ class LightTable(NamedTuple):
     def gather(self, idx: Array) -> LightParams:
         """Per-sample parameters for light indices `idx` (`[K]` int)."""
         p = self.params
-        take = lambda a: a[idx]  # noqa: E731
+        take = lambda a: V.take(a, idx)  # noqa: E731
         return dataclasses.replace(
             p, kind=take(p.kind), p0=jax.tree.map(take, p.p0), e1=jax.tree.map(take, p.e1),
             e2=jax.tree.map(take, p.e2), radius=take(p.radius),
@@ -234,11 +234,16 @@ def select_light(pmf: Array, u: Array) -> tuple[Array, Array, Array]:
     chosen bin (usable as a fresh uniform)."""
     cdf = jnp.cumsum(pmf)
     cdf = cdf / cdf[-1]
-    idx = jnp.clip(jnp.searchsorted(cdf, u, side="right"), 0, pmf.shape[0] - 1)
-    lo = jnp.where(idx > 0, cdf[jnp.maximum(idx - 1, 0)], 0.0)
-    prob = pmf[idx]
-    u2 = jnp.clip(V.safe_div(u - lo, cdf[idx] - lo), 0.0, 1.0 - jnp.finfo(pmf.dtype).epsneg)
-    return idx.astype(jnp.int32), prob, u2
+    n = pmf.shape[0]
+    if n <= V.SELECT_MAX_ROWS:  # written out (see `V.take`)
+        idx = sum(((cdf[i] <= u).astype(jnp.int32) for i in range(n - 1)),
+                  jnp.zeros(jnp.shape(u), jnp.int32))
+    else:
+        idx = jnp.clip(jnp.searchsorted(cdf, u, side="right"), 0, n - 1).astype(jnp.int32)
+    lo = jnp.where(idx > 0, V.take(cdf, jnp.maximum(idx - 1, 0)), 0.0)
+    u2 = jnp.clip(V.safe_div(u - lo, V.take(cdf, idx) - lo), 0.0,
+                  1.0 - jnp.finfo(pmf.dtype).epsneg)
+    return idx, V.take(pmf, idx), u2
 
 
 def select_light_rows(pmfs: Array, u: Array) -> Array:

@@ -148,6 +148,23 @@ def luminance(c: RGB) -> Array:
     return 0.2126 * c.r + 0.7152 * c.g + 0.0722 * c.b
 
 
+#: Tables up to this many rows are read per sample by a chain of selects instead of a
+#: gather: XLA's CPU gathers do not vectorize (20 material fields of 6 materials for 65,536
+#: samples: 1.37 ms gathered, 0.54 ms selected; 16 rows: 2.31 vs 1.73 ms).
+SELECT_MAX_ROWS = 16
+
+
+def take(table: Array, ids: Array) -> Array:
+    """`table[ids]` for a 1-D `table` and in-range `ids` (selects for a short table)."""
+    n = table.shape[0]
+    if n > SELECT_MAX_ROWS:
+        return table[ids]
+    out = jnp.broadcast_to(table[n - 1], jnp.shape(ids))
+    for i in range(n - 1):
+        out = jnp.where(ids == i, table[i], out)
+    return out
+
+
 # Cephes `sinf`/`cosf`: minimax polynomials on [-pi/4, pi/4] after a three-part (Cody-Waite)
 # reduction by pi/2; about 1 ulp for |a| < 1e4. XLA's CPU sine and cosine cost about 3 ns per
 # element each, these together about a tenth of that.
