@@ -65,9 +65,10 @@ CAMERA_DIMS = 2  # random dimensions 0, 1: the pixel jitter; then 3 per techniqu
 FIXED_JITTER_SEED = seed_word(0)  # `Static.camera_jitter` off: the jitter of seed 0, pass 0
 IN_FLIGHT = 2  # work items traced concurrently on the Embree path
 MIN_DEVICE_PIXELS = 8192  # smaller shards are not worth a device (dispatch costs)
-# Passes per kernel call at most: compile time grows with their number (veach 8x8: 8 s at 16
-# passes, 115 s at 1024), and 57 passes per call ran no faster than 16 on a 32x24 film.
-MAX_PASSES_PER_CALL = 16
+# Passes per kernel call at most: compile time grows with their number at the extremes
+# (veach 8x8: 8 s at 16 passes, 115 s at 1024). On 32x24 films, 64 passes per call ran 1.4-1.5x
+# faster than 16 (a 49k-sample call, near the best tile size) and compiled no slower (12 s).
+MAX_PASSES_PER_CALL = 64
 
 
 class Static(NamedTuple):
