@@ -132,9 +132,9 @@ def budget(name, width=256, height=256, passes=4) -> dict:
                 prim = stage("camera rays + hits (kernel)", P._camera_hits, arrays, *args,
                              st=st)
                 sh = stage("shade", P._shade, arrays, *args, prim, st=st)
-                hp, vis = stage("technique-ray hits (kernel)", P._technique_hits, arrays, sh,
-                                st=st)
-                parts = stage("evaluate", P._evaluate, arrays, sh, hp, vis, st=st)
+                hp, vis, ht = stage("technique-ray hits (kernel)", P._technique_hits, arrays,
+                                    sh, st=st)
+                parts = stage("evaluate", P._evaluate, arrays, sh, hp, vis, ht, st=st)
             else:
                 o, d = stage("camera rays", lambda: tuple(
                     np.asarray(a) for a in P._camera_rays(*args, st=st)))

@@ -291,14 +291,17 @@ class Evaluation(NamedTuple):
 
 
 def evaluate(scene: SceneArrays, techniques: TechniqueSet, sh: Shading, hit_prim, visible,
-             eps: float):
+             eps: float, hit_t=None):
     """Integrand and every technique's density at each slot's sample, as
     `(f, pdfs, blame)`: `f[s]` an `RGB`, `pdfs[s][i]` arrays `[K]`; `blame[s]` `[K]` names
     what a non-finite sample comes from: the light it reached where the light's radiance,
     densities or sampled direction are non-finite, else -1 (the camera hit's material).
 
     `hit_prim[s]` `[S, K]`: closest primitive of slot `s`'s ray (used for BSDF slots);
-    `visible[s]`: slot `s`'s light sample is unoccluded (used for light slots).
+    `visible[s]`: slot `s`'s light sample is unoccluded (used for light slots). `hit_t[s]`:
+    the tracer's ray parameter of that hit, if known: the BSDF slots' hit points are then
+    `origin + t w` instead of a recomputed intersection (cheaper; not differentiable with
+    respect to the geometry).
     """
     frame = frame_from_normal(sh.n)
     material = _gather_materials(scene, sh.material)
@@ -307,7 +310,11 @@ def evaluate(scene: SceneArrays, techniques: TechniqueSet, sh: Shading, hit_prim
         w = sh.directions[s]
         if name == BSDF:
             origin = _offset(sh.x, sh.n, w, eps)
-            hit, y, _ = _surface(scene, hit_prim[s], origin, w)
+            if hit_t is None:
+                hit, y, _ = _surface(scene, hit_prim[s], origin, w)
+            else:
+                hit = hit_prim[s] >= 0
+                y = V.madd(origin, w, jnp.where(hit, hit_t[s], 0.0))
             light = jnp.where(hit & sh.ok[s], _prim_lookup(scene.prim_light, hit_prim[s]), -1)
             seen = light >= 0
         else:

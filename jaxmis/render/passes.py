@@ -164,25 +164,26 @@ def _technique_geometry(arrays: SceneArrays, rows: Rows | None, st: Static):
 
 @functools.partial(jax.jit, static_argnames="st")
 def _technique_hits(arrays: SceneArrays, sh, *, st: Static):
-    """In-kernel hits of the technique rays: `(hit_prim, visible)`, `[S, K]` each."""
+    """In-kernel hits of the technique rays: `(hit_prim, visible, t)`, `[S, K]` each."""
     rays = rays_of(sh, st.techniques, st.eps)
     rows, radii = _technique_geometry(
         arrays, triangle_rows(arrays.vertices, arrays.faces, st.triangles), st)
     hits = closest_hits(rows, arrays.centers, radii, [(o, d, tmax, None) for o, d, tmax in rays])
-    return jnp.stack([p for _, p in hits]), jnp.stack([p < 0 for _, p in hits])
+    return tuple(jnp.stack(a) for a in ([p for _, p in hits], [p < 0 for _, p in hits],
+                                         [t for t, _ in hits]))
 
 
 @functools.partial(jax.jit, static_argnames="st")
-def _evaluate(arrays: SceneArrays, sh, hit_prim, visible, *, st: Static):
-    return evaluate(arrays, st.techniques, sh, hit_prim, visible, st.eps)
+def _evaluate(arrays: SceneArrays, sh, hit_prim, visible, hit_t, *, st: Static):
+    return evaluate(arrays, st.techniques, sh, hit_prim, visible, st.eps, hit_t)
 
 
 def _in_kernel_pass(arrays: SceneArrays, cam, seed, pass0, pixels, st: Static):
     """`(parts, sh, prim, hit_prim, visible)` of one item, all on the device."""
     prim = _camera_hits(arrays, cam, seed, pass0, pixels, st=st)
     sh = _shade(arrays, cam, seed, pass0, pixels, prim, st=st)
-    hit_prim, visible = _technique_hits(arrays, sh, st=st)
-    return _evaluate(arrays, sh, hit_prim, visible, st=st), sh, prim, hit_prim, visible
+    hit_prim, visible, hit_t = _technique_hits(arrays, sh, st=st)
+    return _evaluate(arrays, sh, hit_prim, visible, hit_t, st=st), sh, prim, hit_prim, visible
 
 
 @functools.partial(jax.jit, static_argnames="st")
@@ -218,7 +219,8 @@ def _evaluate_embree(arrays: SceneArrays, sh, tri_prim, tri_t, tri_blocked, *, s
                         num_triangles=arrays.faces.shape[0])
     hit_prim = tuple(p for _, p in hits)
     visible = tuple(p < 0 for _, p in hits)
-    parts = evaluate(arrays, st.techniques, sh, hit_prim, visible, st.eps)
+    parts = evaluate(arrays, st.techniques, sh, hit_prim, visible, st.eps,
+                     tuple(t for t, _ in hits))
     if full:
         return parts, jnp.stack(hit_prim), jnp.stack(visible)
     return parts
@@ -280,7 +282,7 @@ def _trace_embree(p: PreparedScene, arrays, cam, seed, pass0, pixels, st: Static
     """One item through Embree: `(parts, sh, prim, tri results)`; `timing` gets the Embree
     time and the time waited on kernels."""
     tech, tracer = st.techniques, p.tracer
-    with_t = tracer.num_spheres > 0
+    with_t = tracer.num_spheres > 0  # the camera rays' t: only to compare with spheres'
     rays_tracer, ids = p.emitter_tracer or (tracer, None)  # technique rays' triangles
     t0 = time.perf_counter()
     o, d = (np.asarray(a) for a in _camera_rays(cam, seed, pass0, pixels, st=st))
@@ -299,10 +301,8 @@ def _trace_embree(p: PreparedScene, arrays, cam, seed, pass0, pixels, st: Static
     blocked = np.zeros((len(tech), k), bool)
     for s, name in enumerate(tech.names):
         if name == BSDF:
-            hp, ht = rays_tracer.triangle_hits(ro[s], rd[s], with_t=with_t)
+            hp, hit_t[s] = rays_tracer.triangle_hits(ro[s], rd[s])  # t: the hit points
             hit_prim[s] = hp if ids is None else np.where(hp >= 0, ids[np.maximum(hp, 0)], -1)
-            if ht is not None:
-                hit_t[s] = ht
         else:
             blocked[s] = rays_tracer.triangles_occluded(ro[s], rd[s], rt[s])
     t4 = time.perf_counter()
