@@ -106,7 +106,8 @@ def _cv_estimate(counts: Counts, pdfs, f, alpha):
     contrib = _weights.optimal_contribution(
         pdfs[..., None, :, :], jnp.moveaxis(f, -1, -2), jnp.moveaxis(alpha, -1, -2)[..., None, :],
         jnp.asarray(counts, pdfs.dtype))  # [..., C, S, N]
-    return jnp.sum(_own(contrib, technique_index(counts)), axis=-1)
+    return _weights.reduce_last(jnp.add, _own(contrib, technique_index(counts)),
+                                keepdims=False)
 
 
 def _system(counts: Counts, pdfs, f, heuristic="balance", beta=2.0):
@@ -116,7 +117,8 @@ def _system(counts: Counts, pdfs, f, heuristic="balance", beta=2.0):
 
 def _second_moment(counts: Counts, pdfs, f):
     r"""One iteration's balance estimate of $\int f^2 / \sum_j n_j p_j$ `[..., C]`."""
-    mixture = jnp.sum(jnp.asarray(counts, pdfs.dtype) * pdfs, axis=-1)
+    mixture = _weights.reduce_last(jnp.add, jnp.asarray(counts, pdfs.dtype) * pdfs,
+                                   keepdims=False)
     g = sample_factors(pdfs, technique_index(counts), counts) * _weights._safe_divide(
         1.0, mixture)
     return _weighted_sum(g, f**2)
