@@ -129,9 +129,9 @@ def budget(name, width=256, height=256, passes=4) -> dict:
         def one_pass(pass_index, tile):
             args = (pipe.cam, pipe.seed, jnp.int32(pass_index), pipe.pixels[tile])
             if p.in_kernel:
-                prim = stage("camera rays + hits (kernel)", P._camera_hits, arrays, *args,
-                             st=st)
-                sh = stage("shade", P._shade, arrays, *args, prim, st=st)
+                prim, t = stage("camera rays + hits (kernel)", P._camera_hits, arrays, *args,
+                                st=st)
+                sh = stage("shade", P._shade, arrays, *args, prim, t, st=st)
                 hp, vis, ht = stage("technique-ray hits (kernel)", P._technique_hits, arrays,
                                     sh, st=st)
                 parts = stage("evaluate", P._evaluate, arrays, sh, hp, vis, ht, st=st)

@@ -461,3 +461,27 @@ def test_in_kernel_hits_match_embree(paired):
     np.testing.assert_allclose(t[same & (prim >= 0)], ref.t[same & (prim >= 0)], rtol=1e-4)
     blocked = tracer.occluded(o, d, tmax)
     assert np.sum((np.asarray(blocker) >= 0) != blocked) <= 4
+
+
+def test_in_kernel_sphere_roots_match_ray_sphere():
+    """The loop's sphere test (one division per sphere) finds `ray_sphere`'s root: rays from
+    outside and inside, tangent and missing rays, unnormalized and zero directions."""
+    from jaxmis.geometry.inkernel import _sphere_t
+    from jaxmis.geometry.sphere import ray_sphere
+
+    rng = np.random.default_rng(11)
+    center, radius = np.array([0.3, -0.2, 0.5]), 0.8
+    o = np.concatenate([rng.uniform(-3, 3, (3000, 3)), center + rng.uniform(-0.4, 0.4, (500, 3)),
+                        [[0.3 + radius, -0.2, -4.0]] * 2])  # inside; last two tangent rays
+    d = rng.normal(size=(len(o), 3)) * rng.uniform(0.1, 10, (len(o), 1))
+    d[-2:] = [[0, 0, 1], [0, 0, -1]]
+    d[:20] = 0.0  # no direction: no hit
+    o_, d_ = (tuple(jnp.asarray(a[:, i]) for i in range(3)) for a in (o, d))
+    t_ref, hit = ray_sphere(tuple(jnp.asarray(center)), jnp.asarray(radius), o_, d_)
+    a = sum(c * c for c in d_)
+    t = _sphere_t(jnp.asarray(center), jnp.asarray(radius), o_, d_, a,
+                  1.0 / jnp.where(a == 0, 1.0, a))
+    hit, t, t_ref = np.asarray(hit), np.asarray(t), np.asarray(t_ref)
+    assert 0.1 < hit.mean() < 0.9 and not hit[:20].any() and hit[3000:3500].all()
+    np.testing.assert_array_equal(np.isfinite(t), hit)
+    np.testing.assert_allclose(t[hit], t_ref[hit], rtol=1e-12)

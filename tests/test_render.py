@@ -335,6 +335,29 @@ def test_gradient_radiance_is_linear(grad_setup):
     assert abs(fd - g) < 1e-8 * value, f"d/d(radiance): grad {g!r} vs central difference {fd!r}"
 
 
+def test_camera_hits_from_tracer_t_match_recomputed():
+    """The in-kernel pass takes camera hit points from the tracer's `t` and normals from a
+    per-primitive table; both match the differentiable recomputation on triangles and
+    spheres (veach: plates and sphere lights)."""
+    from jaxmis.render.builtin import veach
+    from jaxmis.render.integrator import shade
+
+    scene = veach(48, 32, 1)
+    p = prepare(scene, RenderConfig(techniques=("bsdf", "spherical"), intersect="kernel"))
+    pipe = passes.Pipeline(p, 0, 4096)
+    args = (pipe.cam, pipe.seed, jnp.int32(0), pipe.pixels[0])
+    prim, t = passes._camera_hits(pipe.arrays, *args, st=pipe.st)
+    o, d, u = passes._samples(*args, pipe.st)
+    num_faces = pipe.arrays.faces.shape[0]
+    prim_np = np.asarray(prim)
+    assert np.any((prim_np >= 0) & (prim_np < num_faces)) and np.any(prim_np >= num_faces)
+    fast, slow = (shade(pipe.arrays, p.techniques, o, d, prim, u, None, hit_t)
+                  for hit_t in (t, None))
+    np.testing.assert_array_equal(np.asarray(fast.valid), np.asarray(slow.valid))
+    for a, b in zip((*fast.x, *fast.n), (*slow.x, *slow.n)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=2e-5)
+
+
 @pytest.mark.parametrize("intersect", ["kernel", "embree"])
 def test_image_independent_of_tiling_and_threads(intersect, monkeypatch):
     """Random numbers are keyed by (seed, pass, pixel): tile size (hence passes per kernel

@@ -3,8 +3,9 @@ r"""Direct illumination: the jitted kernels between the Embree passes.
 One *pass* draws, for every pixel, one camera sample and one sample of each technique. Embree
 (numpy) finds which primitive each ray hits; the kernels here recompute every hit from the
 primitive's parameters in JAX, so a pass is differentiable with respect to the scene arrays
-(materials, lights, vertices) for fixed intersections (the render passes take the BSDF rays'
-hit points from the tracer's `t` instead, which is cheaper):
+(materials, lights, vertices) for fixed intersections (the in-kernel render passes take the
+hit points from the tracer's `t` instead, which is cheaper; the Embree passes do for the BSDF
+rays):
 
 1. `shade`: camera hit, its material and directly visible emission; one direction per
    technique slot (BSDF sampling, or a light selected and sampled by a light technique).
@@ -26,7 +27,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax import Array
+from jax import Array, lax
 
 from .._fusion import materialize
 from ..geometry import surface_hit
@@ -183,10 +184,35 @@ def _offset(x: Vec3, n: Vec3, w: Vec3, eps) -> Vec3:
     return V.madd(x, n, side)
 
 
-def _surface(scene: SceneArrays, prim, origins: Vec3, dirs: Vec3):
-    hit = surface_hit(scene.vertices, scene.faces, scene.centers, scene.radii, prim,
-                      _stack(origins), _stack(dirs))
-    return hit.valid & (prim >= 0), _v3(hit.p), _v3(hit.n)
+def _surface(scene: SceneArrays, prim, origins: Vec3, dirs: Vec3, t=None):
+    """`(valid, x, n)` of the hits on `prim`: recomputed from the geometry (differentiable),
+    or, given the tracer's `t`, the point `o + t d` with the primitive's normal (cheaper)."""
+    if t is None:
+        hit = surface_hit(scene.vertices, scene.faces, scene.centers, scene.radii, prim,
+                          _stack(origins), _stack(dirs))
+        return hit.valid & (prim >= 0), _v3(hit.p), _v3(hit.n)
+    valid = prim >= 0
+    x = V.madd(origins, dirs, jnp.where(valid, t, 0.0))
+    normal, center, inv_radius = _normal_table(scene)
+    at = jnp.maximum(prim, 0)
+    n = Vec3(*(jnp.where(valid, V.take(nt, at) + (xi - V.take(ct, at)) * V.take(inv_radius, at),
+                         0.0) for nt, xi, ct in zip(normal, x, center)))
+    return valid, x, n
+
+
+def _normal_table(scene: SceneArrays):
+    """Per primitive (triangles, then spheres): a triangle's unit normal, or a sphere's
+    center and inverse radius, so that the normal at a point `x` on it is
+    `normal + (x - center) inv_radius` (per component)."""
+    v = lax.stop_gradient(scene.vertices)[scene.faces]
+    e1, e2 = v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]
+    n = jnp.cross(e1, e2)
+    n = n / jnp.linalg.norm(n, axis=-1, keepdims=True)
+    nf, ns = scene.faces.shape[0], scene.radii.shape[0]
+    normal = jnp.concatenate([n, jnp.zeros((ns, 3), n.dtype)])
+    center = jnp.concatenate([jnp.zeros((nf, 3), n.dtype), lax.stop_gradient(scene.centers)])
+    inv_radius = jnp.concatenate([jnp.zeros(nf, n.dtype), 1.0 / lax.stop_gradient(scene.radii)])
+    return normal.T, center.T, inv_radius
 
 
 def _prim_lookup(table, prim):
@@ -199,13 +225,14 @@ def _emission(scene: SceneArrays, techniques, light, w: Vec3, y: Vec3, valid) ->
 
 
 def shade(scene: SceneArrays, techniques: TechniqueSet, origins: Vec3, dirs: Vec3,
-          prim, u, pixel=None) -> Shading:
+          prim, u, pixel=None, hit_t=None) -> Shading:
     """Camera hits and one sampled direction per technique slot; `u` holds `3 S` arrays `[K]`
     (`u[3 s + i]`: slot `s`'s `i`-th random number); `pixel` `[K]`: each sample's pixel
-    (needed when `scene.selection` is per pixel)."""
+    (needed when `scene.selection` is per pixel). `hit_t`: the tracer's ray parameter of the
+    camera hits, if known (as in `evaluate`: cheaper, not differentiable in the geometry)."""
     if scene.selection.ndim == 2 and pixel is None:
         raise ValueError("shade: a per-pixel selection pmf needs the samples' pixels")
-    valid, x, n = materialize(_surface, scene, prim, origins, dirs)
+    valid, x, n = materialize(_surface, scene, prim, origins, dirs, hit_t)
     w_cam = V.neg(dirs)
     emitter = jnp.where(valid, _prim_lookup(scene.prim_light, prim), -1)
     emission = _emission(scene, techniques, emitter, dirs, x, valid)

@@ -138,13 +138,14 @@ def _camera_hits(arrays: SceneArrays, cam, seed, pass0, pixels, *, st: Static):
     o, d, _ = _samples(cam, seed, pass0, pixels, st)
     rows = triangle_rows(arrays.vertices, arrays.faces, st.triangles)
     inf = jnp.full(o.x.shape, jnp.inf, o.x.dtype)
-    return closest_hits(rows, arrays.centers, arrays.radii, [(o, d, inf, None)])[0][1]
+    t, prim = closest_hits(rows, arrays.centers, arrays.radii, [(o, d, inf, None)])[0]
+    return prim, t
 
 
 @functools.partial(jax.jit, static_argnames="st")
-def _shade(arrays: SceneArrays, cam, seed, pass0, pixels, prim, *, st: Static):
+def _shade(arrays: SceneArrays, cam, seed, pass0, pixels, prim, t, *, st: Static):
     o, d, u = _samples(cam, seed, pass0, pixels, st)
-    return shade(arrays, st.techniques, o, d, prim, u, _sample_pixels(pixels, st))
+    return shade(arrays, st.techniques, o, d, prim, u, _sample_pixels(pixels, st), t)
 
 
 def _technique_geometry(arrays: SceneArrays, rows: Rows | None, st: Static):
@@ -180,8 +181,8 @@ def _evaluate(arrays: SceneArrays, sh, hit_prim, visible, hit_t, *, st: Static):
 
 def _in_kernel_pass(arrays: SceneArrays, cam, seed, pass0, pixels, st: Static):
     """`(parts, sh, prim, hit_prim, visible)` of one item, all on the device."""
-    prim = _camera_hits(arrays, cam, seed, pass0, pixels, st=st)
-    sh = _shade(arrays, cam, seed, pass0, pixels, prim, st=st)
+    prim, t = _camera_hits(arrays, cam, seed, pass0, pixels, st=st)
+    sh = _shade(arrays, cam, seed, pass0, pixels, prim, t, st=st)
     hit_prim, visible, hit_t = _technique_hits(arrays, sh, st=st)
     return _evaluate(arrays, sh, hit_prim, visible, hit_t, st=st), sh, prim, hit_prim, visible
 
