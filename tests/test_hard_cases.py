@@ -176,3 +176,27 @@ def test_solve_status_is_reported():
     counts = stats["solve_status"]
     assert sum(counts.values()) == 64 and counts["FAILED"] == 0, counts
     assert counts["RANK_DEFICIENT"] > 32, counts
+
+
+@pytest.mark.parametrize("scene", list(HS.SCENES))
+def test_embree_path_hands_over_the_in_kernel_samples(scene):
+    """The Embree path, whose BSDF rays are intersected with the emitters first and then
+    tested for occlusion, gives the strategy the in-kernel path's samples (densities and
+    integrand) on occluders, lights behind lights, a sphere light at the horizon and a glossy
+    plate. Bound: at most 0.1% of the values differ by more than 1e-4 relative (rays through
+    shared edges)."""
+    from jaxmis.render.prepare import prepare
+
+    samples = {}
+    for intersect in ("kernel", "embree"):
+        rec = Recording()
+        cfg = RenderConfig(strategy=rec, techniques=HS.TECHNIQUES[scene], spp=4, seed=SEED,
+                           resolution=(SIZE, SIZE), intersect=intersect)
+        if intersect == "embree" and scene != "sphere_horizon":
+            assert prepare(HS.SCENES[scene](), cfg).emitters_first is not None
+        render(HS.SCENES[scene](), cfg, progress=False)
+        samples[intersect] = [np.stack(a) for a in zip(*rec.passes[-4:])]  # pdfs, f
+    for a, b in zip(samples["kernel"], samples["embree"]):
+        assert np.any(a > 0)
+        far = ~np.isclose(a, b, rtol=1e-4, atol=1e-6 * np.max(np.abs(a)))
+        assert far.mean() <= 1e-3, f"{far.sum()} of {far.size} values differ"

@@ -125,11 +125,11 @@ def closest_hits(rows: Rows | None, centers, radii, rays, *, num_triangles=None,
     finite: occlusion, `prim >= 0` means blocked) and `prim` `[K]` a hit already found at
     `tmax` (or None). Returns `[(t, prim)]`, `t = tmax` where nothing nearer is hit.
 
-    `rows` (`triangle_rows`) `None` skips the triangles (Embree found theirs): sphere `s` is
-    then primitive `num_triangles + s`.
+    `rows` (`triangle_rows`) `None` skips the triangles (Embree found theirs). Sphere `s` is
+    primitive `num_triangles + s` (default: all triangles are in `rows`).
     """
     rays = [(tuple(o), tuple(d), tmax, prim) for o, d, tmax, prim in rays]
-    if rows is not None:
+    if num_triangles is None:
         num_triangles = 2 * len(rows.quad_ids) + len(rows.single_ids)
     carry = tuple((tmax, jnp.full(tmax.shape, -1, jnp.int32) if prim is None else prim)
                   for _, _, tmax, prim in rays)

@@ -3,9 +3,8 @@ r"""Direct illumination: the jitted kernels between the Embree passes.
 One *pass* draws, for every pixel, one camera sample and one sample of each technique. Embree
 (numpy) finds which primitive each ray hits; the kernels here recompute every hit from the
 primitive's parameters in JAX, so a pass is differentiable with respect to the scene arrays
-(materials, lights, vertices) for fixed intersections (the in-kernel render passes take the
-hit points from the tracer's `t` instead, which is cheaper; the Embree passes do for the BSDF
-rays):
+(materials, lights, vertices) for fixed intersections (the render passes take the hit points
+from the tracer's `t` instead, which is cheaper):
 
 1. `shade`: camera hit, its material and directly visible emission; one direction per
    technique slot (BSDF sampling, or a light selected and sampled by a light technique).

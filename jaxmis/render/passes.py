@@ -51,6 +51,7 @@ from .integrator import (
 )
 from .prepare import PreparedScene
 from .rng import seed_word, uniforms
+from . import vec as V
 from .vec import Vec3
 
 try:  # one CPU device per core (only possible before JAX's backends start)
@@ -83,6 +84,7 @@ class Static(NamedTuple):
     camera_jitter: bool = True  # diagnostics (`RenderConfig`)
     visibility: bool = True
     triangles: TriangleLayout | None = None  # in-kernel rows (`PreparedScene.triangles`)
+    emitters_first: TriangleLayout | None = None  # `PreparedScene.emitters_first`
 
 
 class NonFinite(NamedTuple):
@@ -198,26 +200,54 @@ def _shade_rays(arrays: SceneArrays, cam, seed, pass0, pixels, tri_prim, tri_t, 
     """Shading from Embree's camera triangle hits plus in-kernel sphere hits; the technique
     rays stacked `[S, K, 3]` float32 for Embree."""
     o, d, u = _samples(cam, seed, pass0, pixels, st)
-    t = tri_t.astype(o.x.dtype)
-    [(_, prim)] = closest_hits(None, arrays.centers, arrays.radii, [(o, d, t, tri_prim)],
+    [(t, prim)] = closest_hits(None, arrays.centers, arrays.radii,
+                               [(o, d, tri_t.astype(o.x.dtype), tri_prim)],
                                num_triangles=arrays.faces.shape[0])
-    sh = shade(arrays, st.techniques, o, d, prim, u, _sample_pixels(pixels, st))
+    sh = shade(arrays, st.techniques, o, d, prim, u, _sample_pixels(pixels, st), t)
     rays = jax.lax.optimization_barrier(rays_of(sh, st.techniques, st.eps))
+    first = _emitters_first(arrays, rays, st)
+    if first is not None:  # Embree: the BSDF rays' occlusion up to the emitter they reach
+        rays = tuple(r if f is None else (r[0], r[1], f[2]) for r, f in zip(rays, first))
+        first = tuple(None if f is None else f[:2] for f in first)
     ro, rd, rt = (jnp.stack([jnp.stack(r[i], -1) if i < 2 else r[i] for r in rays])
                   .astype(jnp.float32) for i in range(3))
-    return sh, prim, ro, rd, rt
+    return sh, prim, ro, rd, rt, first
+
+
+def _emitters_first(arrays: SceneArrays, rays, st: Static):
+    """Per BSDF slot (None for the others), the nearest emitting triangle or sphere of its ray
+    as `(t, prim, tmax)`: `tmax > 0` where that is an emitter, which Embree must then find
+    unoccluded up to `tmax`; None without `st.emitters_first`."""
+    if st.emitters_first is None:
+        return None
+    rows = triangle_rows(arrays.vertices, arrays.faces, st.emitters_first)
+    slots = [s for s, name in enumerate(st.techniques.names) if name == BSDF]
+    inf = jnp.full(rays[0][2].shape, jnp.inf, rays[0][2].dtype)
+    hits = closest_hits(rows, arrays.centers, arrays.radii,
+                        [(rays[s][0], rays[s][1], inf, None) for s in slots],
+                        num_triangles=arrays.faces.shape[0])
+    out = [None] * len(rays)
+    for s, (t, prim) in zip(slots, hits):
+        emitter = jnp.where(prim >= 0, V.take(arrays.prim_light, jnp.maximum(prim, 0)), -1) >= 0
+        out[s] = (t, prim, jnp.where(emitter, jnp.maximum(t - 2 * st.eps, 0.0), 0.0))
+    return tuple(out)
 
 
 @functools.partial(jax.jit, static_argnames=("st", "full"))
-def _evaluate_embree(arrays: SceneArrays, sh, tri_prim, tri_t, tri_blocked, *, st: Static,
-                     full=False):
-    """Evaluation from Embree's technique-ray triangle hits (`[S, K]`) plus sphere hits."""
+def _evaluate_embree(arrays: SceneArrays, sh, tri_prim, tri_t, tri_blocked, first=None, *,
+                     st: Static, full=False):
+    """Evaluation from Embree's technique-ray triangle hits (`[S, K]`) plus sphere hits;
+    `first`: `_shade_rays`' emitter hits, whose occlusion `tri_blocked` then holds."""
     rays = rays_of(sh, st.techniques, st.eps)
     queries = [(o, d, tri_t[s].astype(o.x.dtype), tri_prim[s]) if name == BSDF
                else (o, d, tmax, jnp.where(tri_blocked[s], 0, -1))
                for s, ((o, d, tmax), name) in enumerate(zip(rays, st.techniques.names))]
     hits = closest_hits(None, arrays.centers, _technique_geometry(arrays, None, st)[1], queries,
                         num_triangles=arrays.faces.shape[0])
+    if first is not None:  # an occluded emitter hit: nothing (the occluder is not needed)
+        hits = [h if f is None else (jnp.where(tri_blocked[s], jnp.inf, f[0]),
+                                     jnp.where(tri_blocked[s], -1, f[1]))
+                for s, (h, f) in enumerate(zip(hits, first))]
     hit_prim = tuple(p for _, p in hits)
     visible = tuple(p < 0 for _, p in hits)
     parts = evaluate(arrays, st.techniques, sh, hit_prim, visible, st.eps,
@@ -267,7 +297,7 @@ def _finish(parts, sh, *, npasses: int, devices: int, num_materials: int, num_li
 
 def _static(p: PreparedScene, npasses: int, devices: int = 1) -> Static:
     return Static(p.techniques, p.tracer.epsilon, p.camera.width, p.camera.height, npasses,
-                  devices, p.camera_jitter, p.visibility, p.triangles)
+                  devices, p.camera_jitter, p.visibility, p.triangles, p.emitters_first)
 
 
 def _put(like, a, slot_axis=False):
@@ -283,17 +313,15 @@ def _trace_embree(p: PreparedScene, arrays, cam, seed, pass0, pixels, st: Static
     """One item through Embree: `(parts, sh, prim, tri results)`; `timing` gets the Embree
     time and the time waited on kernels."""
     tech, tracer = st.techniques, p.tracer
-    with_t = tracer.num_spheres > 0  # the camera rays' t: only to compare with spheres'
     rays_tracer, ids = p.emitter_tracer or (tracer, None)  # technique rays' triangles
     t0 = time.perf_counter()
     o, d = (np.asarray(a) for a in _camera_rays(cam, seed, pass0, pixels, st=st))
     t1 = time.perf_counter()
-    prim, t = tracer.triangle_hits(o, d, with_t=with_t)
-    if t is None:
-        t = np.full(len(prim), np.inf, np.float32)
+    prim, t = tracer.triangle_hits(o, d)  # t: the hit points
     t2 = time.perf_counter()
     prim, t = _put(pixels, prim), _put(pixels, t)
-    sh, cam_prim, ro, rd, rt = _shade_rays(arrays, cam, seed, pass0, pixels, prim, t, st=st)
+    sh, cam_prim, ro, rd, rt, first = _shade_rays(arrays, cam, seed, pass0, pixels, prim, t,
+                                                  st=st)
     ro, rd, rt = np.asarray(ro), np.asarray(rd), np.asarray(rt)
     t3 = time.perf_counter()
     k = len(prim)
@@ -301,7 +329,11 @@ def _trace_embree(p: PreparedScene, arrays, cam, seed, pass0, pixels, st: Static
     hit_t = np.full((len(tech), k), np.inf, np.float32)
     blocked = np.zeros((len(tech), k), bool)
     for s, name in enumerate(tech.names):
-        if name == BSDF:
+        if name == BSDF and first is not None:  # only the rays that reach an emitter
+            reach = np.flatnonzero(rt[s] > 0)
+            blocked[s, reach] = rays_tracer.triangles_occluded(ro[s, reach], rd[s, reach],
+                                                               rt[s, reach])
+        elif name == BSDF:
             hp, hit_t[s] = rays_tracer.triangle_hits(ro[s], rd[s])  # t: the hit points
             hit_prim[s] = hp if ids is None else np.where(hp >= 0, ids[np.maximum(hp, 0)], -1)
         else:
@@ -311,7 +343,7 @@ def _trace_embree(p: PreparedScene, arrays, cam, seed, pass0, pixels, st: Static
     timing["embree"] += (t2 - t1) + (t4 - t3)
     hit_prim, hit_t, blocked = (_put(pixels, a, slot_axis=True)
                                 for a in (hit_prim, hit_t, blocked))
-    out = _evaluate_embree(arrays, sh, hit_prim, hit_t, blocked, st=st, full=full)
+    out = _evaluate_embree(arrays, sh, hit_prim, hit_t, blocked, first, st=st, full=full)
     return out, sh, cam_prim
 
 
@@ -434,7 +466,7 @@ def trace_pass(p: PreparedScene, arrays: SceneArrays, pixels, seed: int, pass_in
     `arrays` may differ from `p.arrays` in value (not structure): the tracing uses `p`'s
     geometry (Embree) or `arrays`' (in-kernel), the kernels `arrays`.
     """
-    st = _static(p, 1)
+    st = _static(p, 1)._replace(emitters_first=None)  # hit_prim: the closest hits
     cam = p.camera.kernel_params(arrays.radii.dtype)
     args = (cam, jnp.asarray(seed_word(seed)), jnp.int32(pass_index),
             jnp.asarray(pixels, jnp.int32))

@@ -18,6 +18,11 @@ INTERSECT = ("auto", "kernel", "embree")
 #: loops over the primitives inside the kernels (spheres always are); beyond, Embree is
 #: faster (measured: benchmarks/bench_render.py).
 IN_KERNEL_MAX_ROWS = 48
+#: On the Embree path, when the emitting triangles make at most this many rows, BSDF rays
+#: are first intersected with the emitters (and spheres) inside the kernel, and Embree only
+#: tests the occlusion of those that reach an emitter: the others contribute nothing, and an
+#: occlusion ray is cheaper than a closest hit (measured: benchmarks/bench_render.py).
+EMITTERS_FIRST_MAX_ROWS = 16
 
 
 @dataclasses.dataclass(frozen=True)
@@ -37,6 +42,8 @@ class PreparedScene:
     emitter_tracer: tuple[RayTracer, np.ndarray] | None = None
     # in-kernel path: triangle pairs forming parallelograms, each tested once per ray
     triangles: TriangleLayout | None = None
+    # Embree path: the emitting triangles' rows, BSDF rays tested against them first
+    emitters_first: TriangleLayout | None = None
 
 
 def _lights_of(shape) -> list:
@@ -132,6 +139,22 @@ def prepare(scene: Scene, config, dtype=jnp.float32) -> PreparedScene:
         mesh = TriangleMesh(merged.vertices, merged.faces[faces]) if meshes else None
         emitter_tracer = (RayTracer(mesh, threads=config.threads, chunk_size=1 << 14), faces)
     triangles = layout if in_kernel else None
+    emitters_first = None
+    if not in_kernel and config.visibility:
+        faces = np.flatnonzero(emits)
+        if len(faces) <= 2 * EMITTERS_FIRST_MAX_ROWS:
+            emitters_first = _layout_of(mesh_v, mesh_f, faces)
+            if (len(emitters_first.quads) + len(emitters_first.singles)
+                    > EMITTERS_FIRST_MAX_ROWS):
+                emitters_first = None
     return PreparedScene(tracer, arrays, camera, techniques, in_kernel, material_names,
                          tuple(light_names), config.camera_jitter, config.visibility,
-                         emitter_tracer, triangles)
+                         emitter_tracer, triangles, emitters_first)
+
+
+def _layout_of(vertices, faces, subset) -> TriangleLayout:
+    """Rows of the triangles `subset` (global ids), paired into parallelograms."""
+    sub = pair_parallelograms(vertices, faces[subset], np.zeros(len(subset), bool))
+    return TriangleLayout(tuple((int(subset[a]), int(subset[b]), *rest)
+                                for a, b, *rest in sub.quads),
+                          tuple(int(subset[f]) for f in sub.singles))
