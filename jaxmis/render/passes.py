@@ -38,6 +38,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ..geometry.camera import pixel_rays
 from ..geometry.inkernel import Rows, TriangleLayout, closest_hits, triangle_rows
+from . import vec as V
 from .integrator import (
     BSDF,
     RANDOMS_PER_SLOT,
@@ -51,7 +52,6 @@ from .integrator import (
 )
 from .prepare import PreparedScene
 from .rng import seed_word, uniforms
-from . import vec as V
 from .vec import Vec3
 
 try:  # one CPU device per core (only possible before JAX's backends start)
