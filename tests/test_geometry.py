@@ -463,10 +463,12 @@ def test_in_kernel_hits_match_embree(paired):
     assert np.sum((np.asarray(blocker) >= 0) != blocked) <= 4
 
 
-def test_in_kernel_sphere_roots_match_ray_sphere():
-    """The loop's sphere test (one division per sphere) finds `ray_sphere`'s root: rays from
-    outside and inside, tangent and missing rays, unnormalized and zero directions."""
-    from jaxmis.geometry.inkernel import _sphere_t
+def test_in_kernel_sphere_loop_matches_ray_sphere_and_the_quadratic():
+    """The in-kernel loop's sphere hits (one division per sphere, the ray's `1/|d|^2`
+    shared) are `ray_sphere`'s, and the smallest positive root of the quadratic (float64,
+    away from tangency): rays from outside and inside, tangent and missing rays,
+    unnormalized and zero directions."""
+    from jaxmis.geometry.inkernel import closest_hits
     from jaxmis.geometry.sphere import ray_sphere
 
     rng = np.random.default_rng(11)
@@ -478,10 +480,19 @@ def test_in_kernel_sphere_roots_match_ray_sphere():
     d[:20] = 0.0  # no direction: no hit
     o_, d_ = (tuple(jnp.asarray(a[:, i]) for i in range(3)) for a in (o, d))
     t_ref, hit = ray_sphere(tuple(jnp.asarray(center)), jnp.asarray(radius), o_, d_)
-    a = sum(c * c for c in d_)
-    t = _sphere_t(jnp.asarray(center), jnp.asarray(radius), o_, d_, a,
-                  1.0 / jnp.where(a == 0, 1.0, a))
-    hit, t, t_ref = np.asarray(hit), np.asarray(t), np.asarray(t_ref)
+    [(t, prim)] = closest_hits(None, jnp.asarray(center[None]), jnp.asarray([radius]),
+                               [(o_, d_, jnp.full(len(o), jnp.inf), None)], num_triangles=5)
+    hit, t, t_ref, prim = (np.asarray(a) for a in (hit, t, t_ref, prim))
     assert 0.1 < hit.mean() < 0.9 and not hit[:20].any() and hit[3000:3500].all()
     np.testing.assert_array_equal(np.isfinite(t), hit)
+    np.testing.assert_array_equal(prim, np.where(hit, 5, -1))
     np.testing.assert_allclose(t[hit], t_ref[hit], rtol=1e-12)
+    f = o - center  # the textbook quadratic a t^2 + 2 b t + c
+    a, b, c = np.sum(d * d, 1), np.sum(f * d, 1), np.sum(f * f, 1) - radius**2
+    disc = b * b - a * c
+    clear = (a > 0) & (np.abs(disc) > 1e-6 * b * b)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        roots = (-b[:, None] + np.array([-1, 1]) * np.sqrt(disc)[:, None]) / a[:, None]
+    quadratic = np.where(roots > 0, roots, np.inf).min(1)
+    assert clear.mean() > 0.9
+    np.testing.assert_allclose(t[clear], quadratic[clear], rtol=1e-9)

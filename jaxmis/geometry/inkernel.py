@@ -20,6 +20,7 @@ import numpy as np
 from jax import lax
 
 from .._fusion import materialize
+from .sphere import direction_terms, nearest_root
 
 __all__ = ["TriangleLayout", "closest_hits", "pair_parallelograms", "triangle_rows"]
 
@@ -161,11 +162,11 @@ def closest_hits(rows: Rows | None, centers, radii, rays, *, num_triangles=None,
     def spheres(carry, centers, radii):
         out = []
         for (o, d, _, _), (best, prim) in zip(rays, carry):
-            a = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
-            inv_a = 1.0 / jnp.where(a == 0, 1.0, a)
+            terms = direction_terms(d)  # shared by the spheres: one division per sphere
             for s in range(radii.shape[0]):
-                t = _sphere_t(centers[s], radii[s], o, d, a, inv_a)
-                closer = t < best
+                f = tuple(oi - ci for oi, ci in zip(o, centers[s]))
+                t, hit = nearest_root(f, d, radii[s] * radii[s], *terms)
+                closer = hit & (t < best)
                 best = jnp.where(closer, t, best)
                 prim = jnp.where(closer, num_triangles + s, prim)
             out.append((best, prim))
@@ -174,22 +175,3 @@ def closest_hits(rows: Rows | None, centers, radii, rays, *, num_triangles=None,
     # computed once: the results feed several consumers, which XLA's CPU fusion would
     # each give a copy of the whole sphere loop
     return materialize(spheres, carry, lax.stop_gradient(centers), lax.stop_gradient(radii))
-
-
-def _sphere_t(center, radius, o, d, a, inv_a):
-    """Smallest root `t > 0` (`inf` if none) of `|o + t d - center| = radius`, as
-    `sphere.ray_sphere` computes it (without cancellation) but with the ray's `1 / |d|^2`
-    shared by all spheres: one division per sphere instead of three."""
-    f = (o[0] - center[0], o[1] - center[1], o[2] - center[2])
-    b = f[0] * d[0] + f[1] * d[1] + f[2] * d[2]
-    r2 = radius * radius
-    c = f[0] * f[0] + f[1] * f[1] + f[2] * f[2] - r2
-    ratio = b * inv_a
-    g = (f[0] - ratio * d[0], f[1] - ratio * d[1], f[2] - ratio * d[2])
-    disc = a * (r2 - (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]))
-    sq = jnp.sqrt(jnp.maximum(disc, 0.0))
-    q = -(b + jnp.where(b >= 0, sq, -sq))
-    t0, t1 = q * inv_a, c / jnp.where(q == 0, 1.0, q)
-    near, far = jnp.minimum(t0, t1), jnp.maximum(t0, t1)
-    t = jnp.where(near > 0, near, far)
-    return jnp.where((disc >= 0) & (q != 0) & (a != 0) & (t > 0), t, jnp.inf)

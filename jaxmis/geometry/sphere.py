@@ -45,16 +45,30 @@ class Spheres:
         return 4 * np.pi * self.radii**2
 
 
-def _roots(f, d, r2):
-    """Coefficients of $a t^2 + 2 b t + c = 0$ for $|f + t d| = r$ and $b^2 - a c$, computed
-    without cancellation (Ray Tracing Gems, ch. 7)."""
+def direction_terms(d):
+    """`(|d|^2, 1 / |d|^2)` of ray directions `d` (the inverse 1 for a zero direction): shared
+    by every sphere a ray is tested against."""
     a = dot(d, d)
+    return a, 1.0 / jnp.where(a == 0, 1.0, a)
+
+
+def nearest_root(f, d, r2, a, inv_a):
+    """Smallest root `t > 0` of $|f + t d|^2 = r^2$ and whether there is one, for `f` the ray
+    origin minus the center and `(a, inv_a) = direction_terms(d)`: one division besides
+    `inv_a`. The discriminant and the near root are computed without cancellation (Ray
+    Tracing Gems, ch. 7)."""
     b = dot(f, d)
     c = dot(f, f) - r2
-    ratio = b / (a + (a == 0))  # a = 0 (zero direction): b = 0 too, and no division by 0
+    ratio = b * inv_a
     g = [fi - ratio * di for fi, di in zip(f, d)]
-    disc = a * (r2 - dot(g, g))  # = b^2 - a c, without cancellation
-    return a, b, c, disc
+    disc = a * (r2 - dot(g, g))  # = b^2 - a c
+    ok = disc >= 0
+    sq = jnp.sqrt(jnp.where(ok, disc, 1.0))
+    q = -(b + jnp.where(b >= 0, sq, -sq))
+    t0, t1 = q * inv_a, c / jnp.where(q == 0, 1.0, q)
+    near, far = jnp.minimum(t0, t1), jnp.maximum(t0, t1)
+    t = jnp.where(near > 0, near, far)
+    return t, ok & (q != 0) & (a != 0) & (t > 0)
 
 
 def spheres_closest_hit(
@@ -98,13 +112,5 @@ def ray_sphere(center, radius, origin, direction) -> tuple[Array, Array]:
     False, so gradients stay finite) and the boolean hit mask.
     """
     f = tuple(o - c for o, c in zip(origin, center))
-    a, b, c, disc = _roots(f, direction, radius * radius)
-    ok = disc >= 0
-    sq = jnp.sqrt(jnp.where(ok, disc, 1.0))
-    q = -(b + jnp.where(b >= 0, sq, -sq))
-    q_safe = jnp.where(q == 0, 1.0, q)
-    t0, t1 = q / a, c / q_safe
-    near, far = jnp.minimum(t0, t1), jnp.maximum(t0, t1)
-    t = jnp.where(near > 0, near, far)
-    hit = ok & (q != 0) & (t > 0)
+    t, hit = nearest_root(f, direction, radius * radius, *direction_terms(direction))
     return jnp.where(hit, t, 0.0), hit

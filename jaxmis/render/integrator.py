@@ -337,11 +337,8 @@ def evaluate(scene: SceneArrays, techniques: TechniqueSet, sh: Shading, hit_prim
         w = sh.directions[s]
         if name == BSDF:
             origin = _offset(sh.x, sh.n, w, eps)
-            if hit_t is None:
-                hit, y, _ = _surface(scene, hit_prim[s], origin, w)
-            else:
-                hit = hit_prim[s] >= 0
-                y = V.madd(origin, w, jnp.where(hit, hit_t[s], 0.0))
+            hit, y, _ = _surface(scene, hit_prim[s], origin, w,
+                                 None if hit_t is None else hit_t[s])
             light = jnp.where(hit & sh.ok[s], _prim_lookup(scene.prim_light, hit_prim[s]), -1)
             seen = light >= 0
         else:

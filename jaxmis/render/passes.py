@@ -38,13 +38,13 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ..geometry.camera import pixel_rays
 from ..geometry.inkernel import Rows, TriangleLayout, closest_hits, triangle_rows
-from . import vec as V
 from .integrator import (
     BSDF,
     RANDOMS_PER_SLOT,
     Evaluation,
     SceneArrays,
     TechniqueSet,
+    _prim_lookup,
     evaluate,
     rays_of,
     shade,
@@ -204,33 +204,32 @@ def _shade_rays(arrays: SceneArrays, cam, seed, pass0, pixels, tri_prim, tri_t, 
                                [(o, d, tri_t.astype(o.x.dtype), tri_prim)],
                                num_triangles=arrays.faces.shape[0])
     sh = shade(arrays, st.techniques, o, d, prim, u, _sample_pixels(pixels, st), t)
-    rays = jax.lax.optimization_barrier(rays_of(sh, st.techniques, st.eps))
-    first = _emitters_first(arrays, rays, st)
-    if first is not None:  # Embree: the BSDF rays' occlusion up to the emitter they reach
-        rays = tuple(r if f is None else (r[0], r[1], f[2]) for r, f in zip(rays, first))
-        first = tuple(None if f is None else f[:2] for f in first)
+    rays, first = _emitters_first(arrays, jax.lax.optimization_barrier(
+        rays_of(sh, st.techniques, st.eps)), st)
     ro, rd, rt = (jnp.stack([jnp.stack(r[i], -1) if i < 2 else r[i] for r in rays])
                   .astype(jnp.float32) for i in range(3))
     return sh, prim, ro, rd, rt, first
 
 
 def _emitters_first(arrays: SceneArrays, rays, st: Static):
-    """Per BSDF slot (None for the others), the nearest emitting triangle or sphere of its ray
-    as `(t, prim, tmax)`: `tmax > 0` where that is an emitter, which Embree must then find
-    unoccluded up to `tmax`; None without `st.emitters_first`."""
+    """`(rays, first)`. With `st.emitters_first`, `first[s]` is `(t, prim)`, the nearest
+    emitting triangle or sphere of BSDF slot `s`'s ray (None for the other slots), and that
+    slot's ray stops `2 eps` short of it where it is an emitter (Embree then only tests its
+    occlusion), else at 0 (nothing to test). Without: the rays as given and None."""
     if st.emitters_first is None:
-        return None
+        return rays, None
     rows = triangle_rows(arrays.vertices, arrays.faces, st.emitters_first)
     slots = [s for s, name in enumerate(st.techniques.names) if name == BSDF]
     inf = jnp.full(rays[0][2].shape, jnp.inf, rays[0][2].dtype)
     hits = closest_hits(rows, arrays.centers, arrays.radii,
                         [(rays[s][0], rays[s][1], inf, None) for s in slots],
                         num_triangles=arrays.faces.shape[0])
-    out = [None] * len(rays)
+    rays, first = list(rays), [None] * len(rays)
     for s, (t, prim) in zip(slots, hits):
-        emitter = jnp.where(prim >= 0, V.take(arrays.prim_light, jnp.maximum(prim, 0)), -1) >= 0
-        out[s] = (t, prim, jnp.where(emitter, jnp.maximum(t - 2 * st.eps, 0.0), 0.0))
-    return tuple(out)
+        emitter = _prim_lookup(arrays.prim_light, prim) >= 0
+        rays[s] = (*rays[s][:2], jnp.where(emitter, jnp.maximum(t - 2 * st.eps, 0.0), 0.0))
+        first[s] = (t, prim)
+    return tuple(rays), tuple(first)
 
 
 @functools.partial(jax.jit, static_argnames=("st", "full"))
@@ -239,15 +238,17 @@ def _evaluate_embree(arrays: SceneArrays, sh, tri_prim, tri_t, tri_blocked, firs
     """Evaluation from Embree's technique-ray triangle hits (`[S, K]`) plus sphere hits;
     `first`: `_shade_rays`' emitter hits, whose occlusion `tri_blocked` then holds."""
     rays = rays_of(sh, st.techniques, st.eps)
+    first = first or (None,) * len(rays)
     queries = [(o, d, tri_t[s].astype(o.x.dtype), tri_prim[s]) if name == BSDF
                else (o, d, tmax, jnp.where(tri_blocked[s], 0, -1))
-               for s, ((o, d, tmax), name) in enumerate(zip(rays, st.techniques.names))]
-    hits = closest_hits(None, arrays.centers, _technique_geometry(arrays, None, st)[1], queries,
-                        num_triangles=arrays.faces.shape[0])
-    if first is not None:  # an occluded emitter hit: nothing (the occluder is not needed)
-        hits = [h if f is None else (jnp.where(tri_blocked[s], jnp.inf, f[0]),
-                                     jnp.where(tri_blocked[s], -1, f[1]))
-                for s, (h, f) in enumerate(zip(hits, first))]
+               for s, ((o, d, tmax), name) in enumerate(zip(rays, st.techniques.names))
+               if first[s] is None]
+    found = iter(closest_hits(None, arrays.centers, _technique_geometry(arrays, None, st)[1],
+                              queries, num_triangles=arrays.faces.shape[0]))
+    # an occluded emitter hit is nothing (the occluder itself is not needed)
+    hits = [next(found) if f is None else (jnp.where(tri_blocked[s], jnp.inf, f[0]),
+                                           jnp.where(tri_blocked[s], -1, f[1]))
+            for s, f in enumerate(first)]
     hit_prim = tuple(p for _, p in hits)
     visible = tuple(p < 0 for _, p in hits)
     parts = evaluate(arrays, st.techniques, sh, hit_prim, visible, st.eps,

@@ -133,20 +133,16 @@ def prepare(scene: Scene, config, dtype=jnp.float32) -> PreparedScene:
     for s in scene.shapes:
         users[material_id[s.material]].append(_shape_name(s, scene))
     material_names = tuple(", ".join(u) for u in users)
-    emitter_tracer = None
+    emitting = np.flatnonzero(emits).astype(np.int32)
+    emitter_tracer = emitters_first = None
     if not config.visibility and not in_kernel:
-        faces = np.flatnonzero(prim_light[:num_tri] >= 0).astype(np.int32)
-        mesh = TriangleMesh(merged.vertices, merged.faces[faces]) if meshes else None
-        emitter_tracer = (RayTracer(mesh, threads=config.threads, chunk_size=1 << 14), faces)
+        mesh = TriangleMesh(merged.vertices, merged.faces[emitting]) if meshes else None
+        emitter_tracer = (RayTracer(mesh, threads=config.threads, chunk_size=1 << 14), emitting)
+    elif not in_kernel and len(emitting) <= 2 * EMITTERS_FIRST_MAX_ROWS:
+        rows = _layout_of(mesh_v, mesh_f, emitting)
+        if len(rows.quads) + len(rows.singles) <= EMITTERS_FIRST_MAX_ROWS:
+            emitters_first = rows
     triangles = layout if in_kernel else None
-    emitters_first = None
-    if not in_kernel and config.visibility:
-        faces = np.flatnonzero(emits)
-        if len(faces) <= 2 * EMITTERS_FIRST_MAX_ROWS:
-            emitters_first = _layout_of(mesh_v, mesh_f, faces)
-            if (len(emitters_first.quads) + len(emitters_first.singles)
-                    > EMITTERS_FIRST_MAX_ROWS):
-                emitters_first = None
     return PreparedScene(tracer, arrays, camera, techniques, in_kernel, material_names,
                          tuple(light_names), config.camera_jitter, config.visibility,
                          emitter_tracer, triangles, emitters_first)
