@@ -143,20 +143,7 @@ def budget(name, width=256, height=256, passes=4) -> dict:
                                                  P._shade_rays, arrays, *args, prim, t, st=st)
                 ro, rd, rt = stage("host copies", lambda: tuple(np.asarray(a)
                                                                 for a in (ro, rd, rt)))
-                hp = np.full((len(tech), len(prim)), -1, np.int32)
-                ht = np.full((len(tech), len(prim)), np.inf, np.float32)
-                bl = np.zeros((len(tech), len(prim)), bool)
-                for s, n in enumerate(tech.names):
-                    if n == "bsdf" and first is not None:  # as `passes._trace_embree`
-                        reach = np.flatnonzero(rt[s] > 0)
-                        bl[s, reach] = stage("Embree BSDF rays", tracer.triangles_occluded,
-                                             ro[s, reach], rd[s, reach], rt[s, reach])
-                    elif n == "bsdf":
-                        hp[s], ht[s] = stage("Embree BSDF rays", tracer.triangle_hits, ro[s],
-                                             rd[s])
-                    else:
-                        bl[s] = stage("Embree shadow rays", tracer.triangles_occluded, ro[s],
-                                      rd[s], rt[s])
+                hp, ht, bl = P.embree_technique_hits(p, tech.names, ro, rd, rt, first, stage)
                 parts = stage("spheres + evaluate", P._evaluate_embree, arrays, sh, hp, ht, bl,
                               first, st=st)
             evs, _, _ = stage("stack (finish)", pipe._finish, parts, sh)

@@ -314,7 +314,6 @@ def _trace_embree(p: PreparedScene, arrays, cam, seed, pass0, pixels, st: Static
     """One item through Embree: `(parts, sh, prim, tri results)`; `timing` gets the Embree
     time and the time waited on kernels."""
     tech, tracer = st.techniques, p.tracer
-    rays_tracer, ids = p.emitter_tracer or (tracer, None)  # technique rays' triangles
     t0 = time.perf_counter()
     o, d = (np.asarray(a) for a in _camera_rays(cam, seed, pass0, pixels, st=st))
     t1 = time.perf_counter()
@@ -325,20 +324,7 @@ def _trace_embree(p: PreparedScene, arrays, cam, seed, pass0, pixels, st: Static
                                                   st=st)
     ro, rd, rt = np.asarray(ro), np.asarray(rd), np.asarray(rt)
     t3 = time.perf_counter()
-    k = len(prim)
-    hit_prim = np.full((len(tech), k), -1, np.int32)
-    hit_t = np.full((len(tech), k), np.inf, np.float32)
-    blocked = np.zeros((len(tech), k), bool)
-    for s, name in enumerate(tech.names):
-        if name == BSDF and first is not None:  # only the rays that reach an emitter
-            reach = np.flatnonzero(rt[s] > 0)
-            blocked[s, reach] = rays_tracer.triangles_occluded(ro[s, reach], rd[s, reach],
-                                                               rt[s, reach])
-        elif name == BSDF:
-            hp, hit_t[s] = rays_tracer.triangle_hits(ro[s], rd[s])  # t: the hit points
-            hit_prim[s] = hp if ids is None else np.where(hp >= 0, ids[np.maximum(hp, 0)], -1)
-        else:
-            blocked[s] = rays_tracer.triangles_occluded(ro[s], rd[s], rt[s])
+    hit_prim, hit_t, blocked = embree_technique_hits(p, tech.names, ro, rd, rt, first)
     t4 = time.perf_counter()
     timing["jax"] += (t1 - t0) + (t3 - t2)
     timing["embree"] += (t2 - t1) + (t4 - t3)
@@ -346,6 +332,32 @@ def _trace_embree(p: PreparedScene, arrays, cam, seed, pass0, pixels, st: Static
                                 for a in (hit_prim, hit_t, blocked))
     out = _evaluate_embree(arrays, sh, hit_prim, hit_t, blocked, first, st=st, full=full)
     return out, sh, cam_prim
+
+
+def embree_technique_hits(p: PreparedScene, names, ro, rd, rt, first,
+                          call=lambda label, fn, *args: fn(*args)):
+    """Embree on the technique rays of `_shade_rays` (host arrays `[S, K, ...]`):
+    `(hit_prim, hit_t, blocked)`, `[S, K]` each. BSDF slots get closest hits, or with `first`
+    the occlusion of the rays that reach an emitter; light slots their occlusion.
+    `call(label, fn, *args)` makes each Embree call ("Embree BSDF rays", "Embree shadow
+    rays"): the benchmark times them."""
+    rays_tracer, ids = p.emitter_tracer or (p.tracer, None)  # technique rays' triangles
+    k = ro.shape[1]
+    hit_prim = np.full((len(names), k), -1, np.int32)
+    hit_t = np.full((len(names), k), np.inf, np.float32)
+    blocked = np.zeros((len(names), k), bool)
+    for s, name in enumerate(names):
+        if name == BSDF and first is not None:  # only the rays that reach an emitter
+            reach = np.flatnonzero(rt[s] > 0)
+            blocked[s, reach] = call("Embree BSDF rays", rays_tracer.triangles_occluded,
+                                     ro[s, reach], rd[s, reach], rt[s, reach])
+        elif name == BSDF:
+            hp, hit_t[s] = call("Embree BSDF rays", rays_tracer.triangle_hits, ro[s], rd[s])
+            hit_prim[s] = hp if ids is None else np.where(hp >= 0, ids[np.maximum(hp, 0)], -1)
+        else:
+            blocked[s] = call("Embree shadow rays", rays_tracer.triangles_occluded, ro[s],
+                              rd[s], rt[s])
+    return hit_prim, hit_t, blocked
 
 
 class Pipeline:
