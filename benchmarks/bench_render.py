@@ -138,9 +138,9 @@ def budget(name, width=256, height=256, passes=4) -> dict:
             else:
                 o, d = stage("camera rays", lambda: tuple(
                     np.asarray(a) for a in P._camera_rays(*args, st=st)))
-                prim, t = stage("Embree camera rays", tracer.triangle_hits, o, d)
+                prim, _ = stage("Embree camera rays", tracer.triangle_hits, o, d, with_t=False)
                 sh, _, ro, rd, rt, first = stage("shade + spheres + ray arrays",
-                                                 P._shade_rays, arrays, *args, prim, t, st=st)
+                                                 P._shade_rays, arrays, *args, prim, st=st)
                 ro, rd, rt = stage("host copies", lambda: tuple(np.asarray(a)
                                                                 for a in (ro, rd, rt)))
                 hp, ht, bl = P.embree_technique_hits(p, tech.names, ro, rd, rt, first, stage)

@@ -203,6 +203,10 @@ class Strategy(abc.ABC):
             return jax.tree.map(lambda new, old: new.astype(old.dtype),
                                 self.add(counts, state, p, v), state)
 
+        if pdfs.shape[0] == 1:  # a select, not a loop (which copies the state in and out)
+            return jax.tree.map(lambda new, old: jnp.where(count > 0, new, old),
+                                added(state, pdfs[0], f[0]), state)
+
         def step(state, x):
             j, p, v = x
             return jax.lax.cond(j < count, lambda s: added(s, p, v), lambda s: s, state), None

@@ -221,6 +221,11 @@ def isolate_zero_samples(
     zero = reduce_last(jnp.logical_and, f == 0, keepdims=False) if f.ndim == pdfs.ndim else f == 0
     own = own_technique(pdfs, technique)
     own = jnp.where(own > 0, own, 1.0)
-    mine = jnp.asarray(technique)[:, None] == jnp.arange(pdfs.shape[-1])
+    s_count, n = pdfs.shape[-2:]
+    if isinstance(technique, np.ndarray) and s_count * n <= UNROLL_MAX:  # written out
+        return jnp.stack([jnp.stack(
+            [jnp.where(zero[..., s], own[..., s] if technique[s] == i else 0.0, pdfs[..., s, i])
+             for i in range(n)], -1) for s in range(s_count)], -2)
+    mine = jnp.asarray(technique)[:, None] == jnp.arange(n)
     isolated = jnp.where(mine, own[..., None], 0.0)
     return jnp.where(zero[..., None], isolated, pdfs)

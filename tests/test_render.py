@@ -358,6 +358,55 @@ def test_camera_hits_from_tracer_t_match_recomputed():
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=2e-5)
 
 
+def test_embree_camera_t_from_the_hit_triangle_plane():
+    """Embree's camera rays return only the primitive; the kernel's ray parameter from the hit
+    triangle's plane matches Embree's own `t` (veach: plates, a back wall)."""
+    from jaxmis.render.builtin import veach
+    from jaxmis.render.integrator import triangle_t
+    from jaxmis.render.vec import Vec3
+
+    scene = veach(48, 32, 1)
+    p = prepare(scene, RenderConfig(techniques=("bsdf", "spherical"), intersect="embree"))
+    pipe = passes.Pipeline(p, 0, 4096)
+    args = (pipe.cam, pipe.seed, jnp.int32(0), pipe.pixels[0])
+    o, d = (np.asarray(a) for a in passes._camera_rays(*args, st=pipe.st))
+    prim, t = p.tracer.triangle_hits(o, d)
+    hit = prim >= 0
+    assert hit.mean() > 0.5
+    o, d = (Vec3(*(jnp.asarray(a[:, i]) for i in range(3))) for a in (o, d))
+    planes = np.asarray(triangle_t(pipe.arrays, jnp.asarray(prim), o, d))
+    assert np.all(np.isinf(planes[~hit]))
+    np.testing.assert_allclose(planes[hit], t[hit], rtol=1e-5)
+
+
+def test_stacked_evaluation_matches_isolate_zero_samples():
+    """`stack_evaluation`, written per component, equals stacking the parts and applying
+    `weights.isolate_zero_samples`, with non-finite, zero, failed and occluded samples."""
+    from jaxmis.render.integrator import stack_evaluation
+    from jaxmis.weights import isolate_zero_samples
+
+    rng = np.random.default_rng(5)
+    k, s, n = 64, 3, 3
+    f = rng.uniform(0.0, 2.0, (k, s, 3))
+    pdfs = rng.uniform(0.0, 3.0, (k, s, n))
+    f[:8] = 0.0  # occluded: f = 0 with positive densities
+    pdfs[8:16, :, :] = 0.0  # failed: no density at all
+    f[8:16] = 0.0
+    pdfs[16:20, 0, 1] = np.nan  # non-finite density, value or emitter
+    f[20:24, 1, 2] = np.inf
+    pdfs[24:28, 2, 2] = 0.0  # own density zero, f > 0
+    parts = (tuple(tuple(jnp.asarray(f[:, i, c]) for c in range(3)) for i in range(s)),
+             tuple(tuple(jnp.asarray(pdfs[:, i, j]) for j in range(n)) for i in range(s)), None)
+    ev = stack_evaluation(parts)
+    good = np.isfinite(f).all(-1) & np.isfinite(pdfs).all(-1)
+    f0 = np.where(good[..., None], f, 0.0)
+    expected = isolate_zero_samples(np.where(good[..., None], pdfs, 0.0), f0, np.arange(s))
+    np.testing.assert_array_equal(np.asarray(ev.bad), ~good)
+    np.testing.assert_array_equal(np.asarray(ev.f), f0)
+    np.testing.assert_array_equal(np.asarray(ev.pdfs), np.asarray(expected))
+    assert np.all(np.asarray(ev.pdfs)[8:16][:, np.arange(s), np.arange(s)] == 1.0)
+
+
 @pytest.mark.parametrize("intersect", ["kernel", "embree"])
 def test_image_independent_of_tiling_and_threads(intersect, monkeypatch):
     """Random numbers are keyed by (seed, pass, pixel): tile size (hence passes per kernel

@@ -25,12 +25,10 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jax import Array, lax
 
 from .._fusion import materialize
 from ..geometry import surface_hit
-from ..weights import isolate_zero_samples
 from . import bsdf as B
 from . import lights as L
 from . import vec as V
@@ -214,6 +212,20 @@ def _normal_table(scene: SceneArrays):
     return normal.T, center.T, inv_radius
 
 
+def triangle_t(scene: SceneArrays, prim, origins: Vec3, dirs: Vec3):
+    """The ray parameter at which each ray meets the plane of its hit triangle `prim` (`inf`
+    where `prim < 0`): what a tracer returns besides the primitive, recomputed in the kernel
+    (an Embree query without `t` is cheaper)."""
+    v = lax.stop_gradient(scene.vertices)[scene.faces]
+    n = jnp.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
+    offset = jnp.sum(n * v[:, 0], -1)
+    hit = prim >= 0
+    at = jnp.maximum(prim, 0)
+    n = Vec3(*(V.take(c, at) for c in n.T))
+    t = (V.take(offset, at) - V.dot(n, origins)) / jnp.where(hit, V.dot(n, dirs), 1.0)
+    return jnp.where(hit, t, jnp.inf)
+
+
 def _prim_lookup(table, prim):
     return jnp.where(prim >= 0, V.take(table, jnp.maximum(prim, 0)), -1)
 
@@ -377,14 +389,20 @@ def evaluate(scene: SceneArrays, techniques: TechniqueSet, sh: Shading, hit_prim
 
 
 def stack_evaluation(parts) -> Evaluation:
-    """The arrays of `evaluate`'s output, non-finite samples dropped and marked."""
+    """The arrays of `evaluate`'s output, non-finite samples dropped and marked; occluded,
+    failed and dropped samples keep only their own technique's density (see
+    `weights.isolate_zero_samples`, here per component: stacked `[K, S, N]` arrays cost XLA's
+    CPU fusion several times as much)."""
     fs, pdf_rows, _ = parts
-    f = jnp.stack([jnp.stack(c, axis=-1) for c in fs], axis=1)
-    pdfs = jnp.stack([jnp.stack(r, axis=-1) for r in pdf_rows], axis=1)
-    good = jnp.stack([functools.reduce(jnp.logical_and, [jnp.isfinite(a) for a in (*c, *r)])
-                      for c, r in zip(fs, pdf_rows)], axis=-1)
-    f = jnp.where(good[..., None], f, 0.0)
-    pdfs = jnp.where(good[..., None], pdfs, 0.0)
-    # occluded, failed and dropped samples: only their own technique has density there
-    pdfs = isolate_zero_samples(pdfs, f, np.arange(pdfs.shape[1]))
-    return Evaluation(f, pdfs, ~good)
+    f_cols, pdf_cols, good = [], [], []
+    for s, (c, r) in enumerate(zip(fs, pdf_rows)):
+        ok = functools.reduce(jnp.logical_and, [jnp.isfinite(a) for a in (*c, *r)])
+        c = [jnp.where(ok, a, 0.0) for a in c]
+        zero = functools.reduce(jnp.logical_and, [a == 0 for a in c])
+        own = jnp.where(ok & (r[s] > 0), r[s], 1.0)
+        r = [jnp.where(zero, own if i == s else 0.0, jnp.where(ok, a, 0.0))
+             for i, a in enumerate(r)]
+        f_cols.append(jnp.stack(c, -1))
+        pdf_cols.append(jnp.stack(r, -1))
+        good.append(ok)
+    return Evaluation(jnp.stack(f_cols, 1), jnp.stack(pdf_cols, 1), ~jnp.stack(good, -1))

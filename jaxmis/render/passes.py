@@ -49,6 +49,7 @@ from .integrator import (
     rays_of,
     shade,
     stack_evaluation,
+    triangle_t,
 )
 from .prepare import PreparedScene
 from .rng import seed_word, uniforms
@@ -64,7 +65,11 @@ if jax.config.jax_compilation_cache_dir is None:  # keep compiled kernels across
 
 CAMERA_DIMS = 2  # random dimensions 0, 1: the pixel jitter; then 3 per technique slot
 FIXED_JITTER_SEED = seed_word(0)  # `Static.camera_jitter` off: the jitter of seed 0, pass 0
-IN_FLIGHT = 2  # work items traced concurrently on the Embree path
+# Work items in flight at once. Embree path: traced concurrently on worker threads; more items
+# keep both cores busy through each item's Embree calls and kernels (box_area_v3 on 2 cores,
+# 256x256 to 1080p: 8 items 10-17% faster than 2, no gain beyond). In-kernel path: items
+# dispatched ahead (4 or 8 measured 4-9% slower than 2).
+IN_FLIGHT = {"embree": 8, "kernel": 2}
 MIN_DEVICE_PIXELS = 8192  # smaller shards are not worth a device (dispatch costs)
 # Passes per kernel call at most: compile time grows with their number at the extremes
 # (veach 8x8: 8 s at 16 passes, 115 s at 1024). On 32x24 films, 64 passes per call ran 1.4-1.5x
@@ -196,12 +201,12 @@ def _camera_rays(cam, seed, pass0, pixels, *, st: Static):
 
 
 @functools.partial(jax.jit, static_argnames="st")
-def _shade_rays(arrays: SceneArrays, cam, seed, pass0, pixels, tri_prim, tri_t, *, st: Static):
+def _shade_rays(arrays: SceneArrays, cam, seed, pass0, pixels, tri_prim, *, st: Static):
     """Shading from Embree's camera triangle hits plus in-kernel sphere hits; the technique
     rays stacked `[S, K, 3]` float32 for Embree."""
     o, d, u = _samples(cam, seed, pass0, pixels, st)
     [(t, prim)] = closest_hits(None, arrays.centers, arrays.radii,
-                               [(o, d, tri_t.astype(o.x.dtype), tri_prim)],
+                               [(o, d, triangle_t(arrays, tri_prim, o, d), tri_prim)],
                                num_triangles=arrays.faces.shape[0])
     sh = shade(arrays, st.techniques, o, d, prim, u, _sample_pixels(pixels, st), t)
     rays, first = _emitters_first(arrays, jax.lax.optimization_barrier(
@@ -317,11 +322,10 @@ def _trace_embree(p: PreparedScene, arrays, cam, seed, pass0, pixels, st: Static
     t0 = time.perf_counter()
     o, d = (np.asarray(a) for a in _camera_rays(cam, seed, pass0, pixels, st=st))
     t1 = time.perf_counter()
-    prim, t = tracer.triangle_hits(o, d)  # t: the hit points
+    prim, _ = tracer.triangle_hits(o, d, with_t=False)  # the kernel finds t (cheaper)
     t2 = time.perf_counter()
-    prim, t = _put(pixels, prim), _put(pixels, t)
-    sh, cam_prim, ro, rd, rt, first = _shade_rays(arrays, cam, seed, pass0, pixels, prim, t,
-                                                  st=st)
+    sh, cam_prim, ro, rd, rt, first = _shade_rays(arrays, cam, seed, pass0, pixels,
+                                                  _put(pixels, prim), st=st)
     ro, rd, rt = np.asarray(ro), np.asarray(rd), np.asarray(rt)
     t3 = time.perf_counter()
     hit_prim, hit_t, blocked = embree_technique_hits(p, tech.names, ro, rd, rt, first)
@@ -369,10 +373,11 @@ class Pipeline:
       numbers of passes (one compiled shape).
     - `sync`: block after every stage, so that `timing` attributes time to stages (slower).
     - `devices`: CPU devices to split the samples over.
+    - `in_flight`: work items in flight at once (default: `IN_FLIGHT` of the path).
     """
 
     def __init__(self, prepared: PreparedScene, seed: int, tile_pixels: int, *,
-                 total_passes: int | None = None, in_flight: int = IN_FLIGHT, sync=False,
+                 total_passes: int | None = None, in_flight: int | None = None, sync=False,
                  devices: int = 1, arrays: SceneArrays | None = None):
         self.p, self.arrays = prepared, arrays if arrays is not None else prepared.arrays
         cam = prepared.camera
@@ -397,6 +402,8 @@ class Pipeline:
         self.pixels = [jax.device_put(np.minimum(np.arange(t * self.tile, (t + 1) * self.tile),
                                                  self.num_pixels - 1).astype(np.int32), split)
                        for t in range(self.n_tiles)]
+        if in_flight is None:
+            in_flight = IN_FLIGHT["kernel" if prepared.in_kernel else "embree"]
         self.sync, self.in_flight = sync, max(1, in_flight)
         self.timing = {"embree": 0.0, "jax": 0.0}
         self._pool = (ThreadPoolExecutor(self.in_flight)
