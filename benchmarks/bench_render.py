@@ -200,17 +200,20 @@ def throughput(names, films, rounds, mitsuba, bar) -> list:
     return rows
 
 
-def optimal_vs_power(name="veach_v05", film=(256, 256), spp=16, rounds=2) -> dict:
+def optimal_vs_power(name="veach_v05", film=(256, 256), spp=16, rounds=5) -> dict:
+    """`optimal` / `power` wall time, renders alternating: the minima's ratio and the median
+    of the paired ratios (the machine's speed drifts between renders)."""
     scene = _scene(name, *film)
-    walls = {"power": np.inf, "optimal": np.inf}
+    walls = {"power": [], "optimal": []}
     for _ in range(rounds):
         for strategy in walls:
             cfg = dataclasses.replace(_config(scene, spp=spp), strategy=strategy)
-            walls[strategy] = min(walls[strategy],
-                                  render(scene, cfg, progress=False).stats["wall_seconds"])
-    return {"scene": name, "film": f"{film[0]}x{film[1]}", "spp": spp,
-            "seconds_per_pass": {k: v / spp for k, v in walls.items()},
-            "ratio": walls["optimal"] / walls["power"]}
+            walls[strategy].append(render(scene, cfg, progress=False).stats["wall_seconds"])
+    power, optimal = np.array(walls["power"]), np.array(walls["optimal"])
+    return {"scene": name, "film": f"{film[0]}x{film[1]}", "spp": spp, "rounds": rounds,
+            "seconds_per_pass": {"power": power.min() / spp, "optimal": optimal.min() / spp},
+            "ratio": optimal.min() / power.min(),
+            "paired_median": float(np.median(optimal / power))}
 
 
 # -- report --------------------------------------------------------------------------------
@@ -254,8 +257,9 @@ def markdown(res) -> str:
                      f"{r['passes_per_call']} | {m(r['jaxmis'])} | "
                      f"{m(r['mitsuba']) if 'mitsuba' in r else '-'} | {ratio} |")
     o = res["optimal_vs_power"]
-    lines += ["", f"`optimal` / `power` time per pass ({o['scene']} {o['film']}, {o['spp']} spp):"
-              f" {o['ratio']:.2f}", ""]
+    lines += ["", f"`optimal` / `power` time per pass ({o['scene']} {o['film']}, {o['spp']} spp, "
+              f"{o['rounds']} alternating rounds): {o['ratio']:.2f} (minima), "
+              f"{o['paired_median']:.2f} (median of paired ratios)", ""]
     return "\n".join(lines)
 
 
@@ -282,7 +286,7 @@ def main():
             bud[name] = budget(name)
             bar.update(1)
         rows = throughput(names, films, args.rounds, mitsuba, bar)
-        ovp = optimal_vs_power(rounds=args.rounds)
+        ovp = optimal_vs_power(rounds=max(5, args.rounds))
         bar.update(1)
     res = {"mitsuba_variant": variant, "mitsuba_variant_reason": why, "ceiling": ceil,
            "budget": bud, "throughput": rows, "optimal_vs_power": ovp}
