@@ -379,6 +379,33 @@ def test_embree_camera_t_from_the_hit_triangle_plane():
     np.testing.assert_allclose(planes[hit], t[hit], rtol=1e-5)
 
 
+def test_large_mesh_hit_quantities_per_ray_match_the_face_table(monkeypatch):
+    """Beyond `FACE_TABLE_MAX` triangles, hit normals and plane `t` come from each ray's own
+    triangle instead of a per-face table; both give the same results (veach: triangles and
+    spheres)."""
+    from jaxmis.render import integrator as I
+    from jaxmis.render.builtin import veach
+
+    scene = veach(48, 32, 1)
+    p = prepare(scene, RenderConfig(techniques=("bsdf", "spherical"), intersect="kernel"))
+    pipe = passes.Pipeline(p, 0, 4096)
+    args = (pipe.cam, pipe.seed, jnp.int32(0), pipe.pixels[0])
+    prim, t = passes._camera_hits(pipe.arrays, *args, st=pipe.st)
+    o, d, _ = passes._samples(*args, pipe.st)
+    num_faces = pipe.arrays.faces.shape[0]
+    assert np.any(np.asarray(prim) >= num_faces) and np.any(np.asarray(prim) < num_faces)
+    tri = jnp.where(prim < num_faces, prim, -1)
+
+    def quantities():
+        valid, x, n = I._surface(pipe.arrays, prim, o, d, t)
+        return [np.asarray(a) for a in (valid, *x, *n, I.triangle_t(pipe.arrays, tri, o, d))]
+
+    table = quantities()
+    monkeypatch.setattr(I, "FACE_TABLE_MAX", 0)
+    for a, b in zip(quantities(), table):
+        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
+
+
 def test_stacked_evaluation_matches_isolate_zero_samples():
     """`stack_evaluation`, written per component, equals stacking the parts and applying
     `weights.isolate_zero_samples`, with non-finite, zero, failed and occluded samples."""

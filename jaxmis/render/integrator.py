@@ -190,11 +190,35 @@ def _surface(scene: SceneArrays, prim, origins: Vec3, dirs: Vec3, t=None):
         return hit.valid & (prim >= 0), _v3(hit.p), _v3(hit.n)
     valid = prim >= 0
     x = V.madd(origins, dirs, jnp.where(valid, t, 0.0))
-    normal, center, inv_radius = _normal_table(scene)
+    num_faces, num_spheres = scene.faces.shape[0], scene.radii.shape[0]
     at = jnp.maximum(prim, 0)
-    n = Vec3(*(jnp.where(valid, V.take(nt, at) + (xi - V.take(ct, at)) * V.take(inv_radius, at),
-                         0.0) for nt, xi, ct in zip(normal, x, center)))
-    return valid, x, n
+    if num_faces <= FACE_TABLE_MAX:
+        normal, center, inv_radius = _normal_table(scene)
+        n = Vec3(*(V.take(nt, at) + (xi - V.take(ct, at)) * V.take(inv_radius, at)
+                   for nt, xi, ct in zip(normal, x, center)))
+    else:
+        n, _ = V.safe_normalize(_face_cross(scene, jnp.minimum(at, num_faces - 1))[0])
+        if num_spheres:
+            s = jnp.clip(at - num_faces, 0, num_spheres - 1)
+            inv_radius = V.take(1.0 / lax.stop_gradient(scene.radii), s)
+            center = lax.stop_gradient(scene.centers).T
+            n = V.select(at < num_faces, n, Vec3(*((xi - V.take(c, s)) * inv_radius
+                                                   for xi, c in zip(x, center))))
+    return valid, x, Vec3(*(jnp.where(valid, c, 0.0) for c in n))
+
+
+#: Up to this many triangles, per-face normals and planes are computed for every face and
+#: read per ray; beyond, from each ray's hit triangle: a per-face table costs O(faces) per
+#: kernel call (1M faces: 36 ms, against 7 ms from 65,536 rays' own vertices).
+FACE_TABLE_MAX = 1 << 16
+
+
+def _face_cross(scene: SceneArrays, face):
+    """Per ray, of triangle `face` (in range): the edges' cross product and the first
+    vertex, both `Vec3`, from its own vertices."""
+    v = lax.stop_gradient(scene.vertices)
+    p0, p1, p2 = (Vec3(*v[scene.faces[face, i]].T) for i in range(3))
+    return V.cross(V.sub(p1, p0), V.sub(p2, p0)), p0
 
 
 def _normal_table(scene: SceneArrays):
@@ -216,13 +240,17 @@ def triangle_t(scene: SceneArrays, prim, origins: Vec3, dirs: Vec3):
     """The ray parameter at which each ray meets the plane of its hit triangle `prim` (`inf`
     where `prim < 0`): what a tracer returns besides the primitive, recomputed in the kernel
     (an Embree query without `t` is cheaper)."""
-    v = lax.stop_gradient(scene.vertices)[scene.faces]
-    n = jnp.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
-    offset = jnp.sum(n * v[:, 0], -1)
     hit = prim >= 0
     at = jnp.maximum(prim, 0)
-    n = Vec3(*(V.take(c, at) for c in n.T))
-    t = (V.take(offset, at) - V.dot(n, origins)) / jnp.where(hit, V.dot(n, dirs), 1.0)
+    if scene.faces.shape[0] <= FACE_TABLE_MAX:
+        v = lax.stop_gradient(scene.vertices)[scene.faces]
+        n = jnp.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
+        offset = V.take(jnp.sum(n * v[:, 0], -1), at)
+        n = Vec3(*(V.take(c, at) for c in n.T))
+    else:
+        n, p0 = _face_cross(scene, at)
+        offset = V.dot(n, p0)
+    t = (offset - V.dot(n, origins)) / jnp.where(hit, V.dot(n, dirs), 1.0)
     return jnp.where(hit, t, jnp.inf)
 
 
