@@ -335,17 +335,24 @@ def test_gradient_radiance_is_linear(grad_setup):
     assert abs(fd - g) < 1e-8 * value, f"d/d(radiance): grad {g!r} vs central difference {fd!r}"
 
 
+def _veach_pass(intersect: str):
+    """`(prepared, pipeline, kernel args)` of pass 0 on a small veach scene (plates, a back
+    wall, sphere lights)."""
+    from jaxmis.render.builtin import veach
+
+    p = prepare(veach(48, 32, 1), RenderConfig(techniques=("bsdf", "spherical"),
+                                               intersect=intersect))
+    pipe = passes.Pipeline(p, 0, 4096)
+    return p, pipe, (pipe.cam, pipe.seed, jnp.int32(0), pipe.pixels[0])
+
+
 def test_camera_hits_from_tracer_t_match_recomputed():
     """The in-kernel pass takes camera hit points from the tracer's `t` and normals from a
     per-primitive table; both match the differentiable recomputation on triangles and
     spheres (veach: plates and sphere lights)."""
-    from jaxmis.render.builtin import veach
     from jaxmis.render.integrator import shade
 
-    scene = veach(48, 32, 1)
-    p = prepare(scene, RenderConfig(techniques=("bsdf", "spherical"), intersect="kernel"))
-    pipe = passes.Pipeline(p, 0, 4096)
-    args = (pipe.cam, pipe.seed, jnp.int32(0), pipe.pixels[0])
+    p, pipe, args = _veach_pass("kernel")
     prim, t = passes._camera_hits(pipe.arrays, *args, st=pipe.st)
     o, d, u = passes._samples(*args, pipe.st)
     num_faces = pipe.arrays.faces.shape[0]
@@ -361,14 +368,10 @@ def test_camera_hits_from_tracer_t_match_recomputed():
 def test_embree_camera_t_from_the_hit_triangle_plane():
     """Embree's camera rays return only the primitive; the kernel's ray parameter from the hit
     triangle's plane matches Embree's own `t` (veach: plates, a back wall)."""
-    from jaxmis.render.builtin import veach
     from jaxmis.render.integrator import triangle_t
     from jaxmis.render.vec import Vec3
 
-    scene = veach(48, 32, 1)
-    p = prepare(scene, RenderConfig(techniques=("bsdf", "spherical"), intersect="embree"))
-    pipe = passes.Pipeline(p, 0, 4096)
-    args = (pipe.cam, pipe.seed, jnp.int32(0), pipe.pixels[0])
+    p, pipe, args = _veach_pass("embree")
     o, d = (np.asarray(a) for a in passes._camera_rays(*args, st=pipe.st))
     prim, t = p.tracer.triangle_hits(o, d)
     hit = prim >= 0
@@ -384,12 +387,8 @@ def test_large_mesh_hit_quantities_per_ray_match_the_face_table(monkeypatch):
     triangle instead of a per-face table; both give the same results (veach: triangles and
     spheres)."""
     from jaxmis.render import integrator as I
-    from jaxmis.render.builtin import veach
 
-    scene = veach(48, 32, 1)
-    p = prepare(scene, RenderConfig(techniques=("bsdf", "spherical"), intersect="kernel"))
-    pipe = passes.Pipeline(p, 0, 4096)
-    args = (pipe.cam, pipe.seed, jnp.int32(0), pipe.pixels[0])
+    _, pipe, args = _veach_pass("kernel")
     prim, t = passes._camera_hits(pipe.arrays, *args, st=pipe.st)
     o, d, _ = passes._samples(*args, pipe.st)
     num_faces = pipe.arrays.faces.shape[0]

@@ -221,13 +221,17 @@ def _face_cross(scene: SceneArrays, face):
     return V.cross(V.sub(p1, p0), V.sub(p2, p0)), p0
 
 
+def _face_table(scene: SceneArrays):
+    """Per triangle: the edges' cross product and the first vertex, `[F, 3]` each."""
+    v = lax.stop_gradient(scene.vertices)[scene.faces]
+    return jnp.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), v[:, 0]
+
+
 def _normal_table(scene: SceneArrays):
     """Per primitive (triangles, then spheres): a triangle's unit normal, or a sphere's
     center and inverse radius, so that the normal at a point `x` on it is
     `normal + (x - center) inv_radius` (per component)."""
-    v = lax.stop_gradient(scene.vertices)[scene.faces]
-    e1, e2 = v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]
-    n = jnp.cross(e1, e2)
+    n, _ = _face_table(scene)
     n = n / jnp.linalg.norm(n, axis=-1, keepdims=True)
     nf, ns = scene.faces.shape[0], scene.radii.shape[0]
     normal = jnp.concatenate([n, jnp.zeros((ns, 3), n.dtype)])
@@ -243,9 +247,8 @@ def triangle_t(scene: SceneArrays, prim, origins: Vec3, dirs: Vec3):
     hit = prim >= 0
     at = jnp.maximum(prim, 0)
     if scene.faces.shape[0] <= FACE_TABLE_MAX:
-        v = lax.stop_gradient(scene.vertices)[scene.faces]
-        n = jnp.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
-        offset = V.take(jnp.sum(n * v[:, 0], -1), at)
+        n, p0 = _face_table(scene)
+        offset = V.take(jnp.sum(n * p0, -1), at)
         n = Vec3(*(V.take(c, at) for c in n.T))
     else:
         n, p0 = _face_cross(scene, at)
