@@ -58,7 +58,7 @@ TRANSMITTANCE_RES = 64
 MIN_ALPHA = 1e-4
 
 _INV_PI = 1.0 / np.pi
-_INV_SQRT_PI = 1.0 / np.sqrt(np.pi)
+_INV_SQRT_PI = float(1.0 / np.sqrt(np.pi))  # a Python float: keeps float32 under x64
 
 
 # ----------------------------------------------------------------------------------------
@@ -210,7 +210,7 @@ def smith_g1_exact(dist: int, au: Array, av: Array, v: Vec3, m: Vec3) -> Array:
     # a² = z2 / xy2; "normal" where a ≤ A_MAX (then xy2 > 0), else G1 = 1
     ok = (z2 > 0) & (xy2 * _BECKMANN_A_MAX ** 2 > z2)
     a = jnp.sqrt(jnp.where(ok, z2, 1.0)) / jnp.sqrt(jnp.where(ok, xy2, 1.0))
-    sa = np.sqrt(np.pi) * a
+    sa = float(np.sqrt(np.pi)) * a
     res = jnp.where(ok, 2.0 * sa / (sa * (1.0 + erf(a)) + jnp.exp(-a * a)), 1.0)
     return jnp.where(V.dot(v, m) * v.z <= 0, 0.0, res)
 
@@ -647,17 +647,13 @@ def sample(p: MaterialParams, wi: Vec3, u1: Array, u2: tuple[Array, Array]) -> t
     lobe with probability `prob_specular(t_i)` (Mitsuba's rule) chosen by `u1`, else the
     diffuse lobe.
     """
-    wo = sample_direction(p, wi, u1, u2)
+    wo = sample_direction(p, wi, u1, *u2)
     return wo, pdf(p, wi, wo)
 
 
-def sample_direction(p: MaterialParams, wi: Vec3, u1: Array, u2: tuple[Array, Array]) -> Vec3:
+def sample_direction(p: MaterialParams, wi: Vec3, u1: Array, ux: Array, uy: Array) -> Vec3:
     """The direction `sample` draws, without its density (where that is 0, `wo` is a
     direction the BSDF cannot produce: a caller without the density must check it)."""
-    return materialize(_sample_direction, p, wi, u1, *u2)
-
-
-def _sample_direction(p: MaterialParams, wi: Vec3, u1: Array, ux: Array, uy: Array) -> Vec3:
     wi_f, _, s = _flip(p, wi, None)
     wo_diff = square_to_cosine_hemisphere(ux, uy)
     kinds = p.kinds

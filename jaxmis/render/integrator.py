@@ -137,6 +137,7 @@ class Shading(NamedTuple):
     ok: tuple[Array, ...]  # [S] the sample exists (light slots: pdf > 0; BSDF slots: a
     # finite direction, whose density `evaluate` checks)
     pixel: Array | None  # [K] the samples' pixels (for a per-pixel selection pmf)
+    split: "MaterialSplit | None"  # the samples on microfacet materials (`material_split`)
 
 
 def _v3(a) -> Vec3:
@@ -174,6 +175,86 @@ def _for_light(scene: SceneArrays, techniques: "TechniqueSet", idx, fn):
 
 def _gather_materials(scene: SceneArrays, ids) -> B.MaterialParams:
     return B.MaterialTable(scene.materials).gather(ids)
+
+
+#: Kernel calls of at least this many samples split them by material (`MaterialSplit`) when
+#: asked to (smaller ones gain less than the split costs to compile, about 3 s per kernel).
+SPLIT_MIN_SAMPLES = 1 << 16
+#: `MaterialSplit` chunks: `_bsdf` runs the microfacet code on up to this many chunks of
+#: `1 / MICROFACET_CHUNKS` of a call's samples, as many as the microfacet samples fill.
+MICROFACET_CHUNKS = 8
+_SCAN_ROW = 256  # `_running_count`'s row length
+
+
+class MaterialSplit(NamedTuple):
+    """The samples on microfacet materials (`micro` `[K]`), in order: `at[j]` (`[N, C]`,
+    chunks of C) the `j`-th of them (0 past their `count`), `slot[k]` sample `k`'s index
+    into `at` flattened."""
+
+    micro: Array
+    at: Array
+    slot: Array
+    count: Array
+
+
+def _running_count(mask):
+    """Inclusive running count of `mask` `[K]` (int32): lax.scan over rows of `_SCAN_ROW`
+    (XLA's CPU cumsum of 65,536 elements costs 3x as much)."""
+    k = mask.shape[0]
+    rows = -(-k // _SCAN_ROW)
+    m = jnp.pad(mask.astype(jnp.int32), (0, rows * _SCAN_ROW - k)).reshape(rows, _SCAN_ROW)
+    within = lax.scan(lambda c, col: (c + col, c + col), jnp.zeros(rows, jnp.int32), m.T)[1].T
+    before = lax.scan(lambda c, total: (c + total, c), jnp.int32(0), within[:, -1])[1]
+    return (within + before[:, None]).reshape(-1)[:k]
+
+
+def material_split(scene: SceneArrays, material_id) -> MaterialSplit:
+    """The `MaterialSplit` of samples on materials `material_id` `[K]`."""
+    k = material_id.shape[0]
+    size = -(-k // MICROFACET_CHUNKS)
+    micro = V.take(scene.materials.kind, material_id) != B.LAMBERTIAN
+    count = _running_count(micro)
+    at = jnp.zeros(MICROFACET_CHUNKS * size, jnp.int32).at[
+        jnp.where(micro, count - 1, MICROFACET_CHUNKS * size)].set(
+        jnp.arange(k, dtype=jnp.int32), mode="drop")
+    return MaterialSplit(micro, at.reshape(MICROFACET_CHUNKS, size), jnp.maximum(count - 1, 0),
+                         count[-1])
+
+
+def _bsdf(scene: SceneArrays, split: MaterialSplit | None, material_id, fn, *args):
+    """`fn(params, *args)`, `params` the materials `material_id` `[K]` and `args` pytrees of
+    `[K]` arrays; the results are buffers (as with `materialize`). With a `split`, the
+    diffuse lobe runs on all samples and the microfacet kinds on the chunks of `split.at`
+    that hold samples (XLA's CPU gathers do not vectorize: this pays where few samples are
+    on microfacet materials, see `PreparedScene.split_materials`)."""
+    table = scene.materials
+
+    def with_kinds(kinds, ids, *args):
+        return fn(B.MaterialTable(dataclasses.replace(table, kinds=kinds)).gather(ids), *args)
+
+    if split is None:
+        return materialize(lambda *a: with_kinds(table.kinds, *a), material_id, *args)
+
+    def microfacet(ids, at, *args):
+        return with_kinds(tuple(k for k in table.kinds if k != B.LAMBERTIAN), ids[at],
+                          *jax.tree.map(lambda a: a[at], args))
+
+    def with_microfacet(diffuse, ids, *args):
+        def chunk(_, xs):
+            first, at = xs
+            zeros = lambda *a: jax.tree.map(  # noqa: E731
+                lambda s: jnp.zeros(s.shape, s.dtype), jax.eval_shape(microfacet, *a))
+            return None, lax.cond(first < split.count, microfacet, zeros, ids, at, *args)
+
+        size = split.at.shape[1]
+        starts = jnp.arange(MICROFACET_CHUNKS, dtype=jnp.int32) * size
+        gathered = lax.scan(chunk, None, (starts, split.at))[1]
+        return jax.tree.map(lambda d, m: jnp.where(split.micro, V.take(m.reshape(-1), split.slot),
+                                                   d), diffuse, gathered)
+
+    diffuse = materialize(lambda *a: with_kinds((B.LAMBERTIAN,), *a), material_id, *args)
+    return lax.cond(split.count > 0, with_microfacet, lambda d, *_: d, diffuse, material_id,
+                    *args)
 
 
 def _offset(x: Vec3, n: Vec3, w: Vec3, eps) -> Vec3:
@@ -267,11 +348,13 @@ def _emission(scene: SceneArrays, techniques, light, w: Vec3, y: Vec3, valid) ->
 
 
 def shade(scene: SceneArrays, techniques: TechniqueSet, origins: Vec3, dirs: Vec3,
-          prim, u, pixel=None, hit_t=None) -> Shading:
+          prim, u, pixel=None, hit_t=None, split_materials=False) -> Shading:
     """Camera hits and one sampled direction per technique slot; `u` holds `3 S` arrays `[K]`
     (`u[3 s + i]`: slot `s`'s `i`-th random number); `pixel` `[K]`: each sample's pixel
     (needed when `scene.selection` is per pixel). `hit_t`: the tracer's ray parameter of the
-    camera hits, if known (as in `evaluate`: cheaper, not differentiable in the geometry)."""
+    camera hits, if known (as in `evaluate`: cheaper, not differentiable in the geometry).
+    `split_materials`: run the microfacet BSDF code on the samples on microfacet materials
+    only (`MaterialSplit`, from `SPLIT_MIN_SAMPLES` samples on), here and in `evaluate`."""
     if scene.selection.ndim == 2 and pixel is None:
         raise ValueError("shade: a per-pixel selection pmf needs the samples' pixels")
     valid, x, n = materialize(_surface, scene, prim, origins, dirs, hit_t)
@@ -280,17 +363,20 @@ def shade(scene: SceneArrays, techniques: TechniqueSet, origins: Vec3, dirs: Vec
     emission = _emission(scene, techniques, emitter, dirs, x, valid)
     material_id = _prim_lookup(scene.prim_material, prim).clip(0)
 
-    def local(n, material_id):  # the frame, the camera direction in it, the material
+    def local(n):  # the frame and the camera direction in it
         frame = frame_from_normal(n)
-        return frame, to_local(frame, w_cam), _gather_materials(scene, material_id)
+        return frame, to_local(frame, w_cam)
 
-    frame, wi, material = materialize(local, n, material_id)
+    frame, wi = materialize(local, n)
+    split = (material_split(scene, material_id)
+             if split_materials and prim.shape[0] >= SPLIT_MIN_SAMPLES else None)
     zero = jnp.zeros_like(x.x)
     directions, light, points, dists, oks = [], [], [], [], []
     for s, (name, bound) in enumerate(zip(techniques.names, techniques.lights)):
         u0, u1, u2 = (u[RANDOMS_PER_SLOT * s + i] for i in range(RANDOMS_PER_SLOT))
         if name == BSDF:  # its density comes with `evaluate`'s (a zero one fails there)
-            wo = to_world(frame, B.sample_direction(material, wi, u0, (u1, u2)))
+            wo = to_world(frame, _bsdf(scene, split, material_id, B.sample_direction, wi,
+                                       u0, u1, u2))
             directions.append(wo)
             light.append(jnp.full(prim.shape, -1, jnp.int32))
             points.append(Vec3(zero, zero, zero))
@@ -316,7 +402,7 @@ def shade(scene: SceneArrays, techniques: TechniqueSet, origins: Vec3, dirs: Vec
         dists.append(ls.dist)
         oks.append(valid & (ls.pdf > 0))
     return Shading(valid, x, n, wi, material_id, emitter, emission, tuple(directions),
-                   tuple(light), tuple(points), tuple(dists), tuple(oks), pixel)
+                   tuple(light), tuple(points), tuple(dists), tuple(oks), pixel, split)
 
 
 def rays_of(sh: Shading, techniques: TechniqueSet, eps: float):
@@ -374,7 +460,6 @@ def evaluate(scene: SceneArrays, techniques: TechniqueSet, sh: Shading, hit_prim
     respect to the geometry).
     """
     frame = frame_from_normal(sh.n)
-    material = _gather_materials(scene, sh.material)
     fs, pdf_rows, blame = [], [], []
     for s, name in enumerate(techniques.names):
         w = sh.directions[s]
@@ -388,7 +473,8 @@ def evaluate(scene: SceneArrays, techniques: TechniqueSet, sh: Shading, hit_prim
             light, y = sh.light[s], sh.light_point[s]
             seen = sh.ok[s] & visible[s]
         radiance = _emission(scene, techniques, light, w, y, seen)
-        value, p_bsdf = materialize(B.eval_pdf, material, sh.wi, to_local(frame, w))
+        value, p_bsdf = _bsdf(scene, sh.split, sh.material, B.eval_pdf, sh.wi,
+                               to_local(frame, w))
         keep = sh.ok[s] & sh.valid & ((p_bsdf > 0) if name == BSDF else True)
         fs.append(RGB(*(jnp.where(keep, c, 0.0) for c in V.rgb_mul(radiance, value))))
         # first hit: a light technique's density is that of the light `light` times its

@@ -90,6 +90,7 @@ class Static(NamedTuple):
     visibility: bool = True
     triangles: TriangleLayout | None = None  # in-kernel rows (`PreparedScene.triangles`)
     emitters_first: TriangleLayout | None = None  # `PreparedScene.emitters_first`
+    split_materials: bool = False  # `PreparedScene.split_materials`
 
 
 class NonFinite(NamedTuple):
@@ -152,7 +153,8 @@ def _camera_hits(arrays: SceneArrays, cam, seed, pass0, pixels, *, st: Static):
 @functools.partial(jax.jit, static_argnames="st")
 def _shade(arrays: SceneArrays, cam, seed, pass0, pixels, prim, t, *, st: Static):
     o, d, u = _samples(cam, seed, pass0, pixels, st)
-    return shade(arrays, st.techniques, o, d, prim, u, _sample_pixels(pixels, st), t)
+    return shade(arrays, st.techniques, o, d, prim, u, _sample_pixels(pixels, st), t,
+                 st.split_materials)
 
 
 def _technique_geometry(arrays: SceneArrays, rows: Rows | None, st: Static):
@@ -208,7 +210,8 @@ def _shade_rays(arrays: SceneArrays, cam, seed, pass0, pixels, tri_prim, *, st: 
     [(t, prim)] = closest_hits(None, arrays.centers, arrays.radii,
                                [(o, d, triangle_t(arrays, tri_prim, o, d), tri_prim)],
                                num_triangles=arrays.faces.shape[0])
-    sh = shade(arrays, st.techniques, o, d, prim, u, _sample_pixels(pixels, st), t)
+    sh = shade(arrays, st.techniques, o, d, prim, u, _sample_pixels(pixels, st), t,
+               st.split_materials)
     rays, first = _emitters_first(arrays, jax.lax.optimization_barrier(
         rays_of(sh, st.techniques, st.eps)), st)
     ro, rd, rt = (jnp.stack([jnp.stack(r[i], -1) if i < 2 else r[i] for r in rays])
@@ -303,7 +306,8 @@ def _finish(parts, sh, *, npasses: int, devices: int, num_materials: int, num_li
 
 def _static(p: PreparedScene, npasses: int, devices: int = 1) -> Static:
     return Static(p.techniques, p.tracer.epsilon, p.camera.width, p.camera.height, npasses,
-                  devices, p.camera_jitter, p.visibility, p.triangles, p.emitters_first)
+                  devices, p.camera_jitter, p.visibility, p.triangles, p.emitters_first,
+                  p.split_materials)
 
 
 def _put(like, a, slot_axis=False):

@@ -23,6 +23,12 @@ IN_KERNEL_MAX_ROWS = 48
 #: tests the occlusion of those that reach an emitter: the others contribute nothing, and an
 #: occlusion ray is cheaper than a closest hit (measured: benchmarks/bench_render.py).
 EMITTERS_FIRST_MAX_ROWS = 16
+#: In a scene that mixes diffuse and microfacet materials, where at most this share of the
+#: camera rays (probed at `PROBE_SIDE`^2 film positions) hits a microfacet material, the
+#: microfacet BSDF code runs on those samples only (`integrator.MaterialSplit`; results
+#: unchanged). Gathering them costs more than it saves where they are many.
+SPLIT_MAX_SHARE = 0.25
+PROBE_SIDE = 64
 
 
 @dataclasses.dataclass(frozen=True)
@@ -44,6 +50,7 @@ class PreparedScene:
     triangles: TriangleLayout | None = None
     # Embree path: the emitting triangles' rows, BSDF rays tested against them first
     emitters_first: TriangleLayout | None = None
+    split_materials: bool = False  # see `SPLIT_MAX_SHARE`
 
 
 def _lights_of(shape) -> list:
@@ -143,9 +150,22 @@ def prepare(scene: Scene, config, dtype=jnp.float32) -> PreparedScene:
         if len(rows.quads) + len(rows.singles) <= EMITTERS_FIRST_MAX_ROWS:
             emitters_first = rows
     triangles = layout if in_kernel else None
+    kinds = np.array([m.kind for m in materials])
+    split = (B.LAMBERTIAN in kinds and np.any(kinds != B.LAMBERTIAN)
+             and _microfacet_share(tracer, camera, kinds[prim_material]) <= SPLIT_MAX_SHARE)
     return PreparedScene(tracer, arrays, camera, techniques, in_kernel, material_names,
                          tuple(light_names), config.camera_jitter, config.visibility,
-                         emitter_tracer, triangles, emitters_first)
+                         emitter_tracer, triangles, emitters_first, bool(split))
+
+
+def _microfacet_share(tracer: RayTracer, camera: PerspectiveCamera, prim_kind) -> float:
+    """The share of camera rays through a grid of film positions that hit a primitive of a
+    microfacet material kind (`prim_kind` per primitive)."""
+    grid = (np.arange(PROBE_SIDE) + 0.5) / PROBE_SIDE
+    film = np.stack(np.meshgrid(grid, grid), -1).reshape(-1, 2)
+    hits = tracer.closest_hit(*(np.asarray(a) for a in camera.film_rays(film)))
+    return float(np.mean((hits.prim >= 0) & (prim_kind[np.maximum(hits.prim, 0)]
+                                             != B.LAMBERTIAN)))
 
 
 def _layout_of(vertices, faces, subset) -> TriangleLayout:
