@@ -20,6 +20,7 @@ from jaxmis.geometry import compose, look_at, rectangle, scale, translate
 from jaxmis.mitsuba import load_scene
 from jaxmis.render import bsdf as B
 from jaxmis.render import integrator as I
+from jaxmis.render import passes
 from jaxmis.render import prepare as P
 from jaxmis.render.render import RenderConfig, prepare, render
 from jaxmis.render.scene import Scene, Sensor, Shape
@@ -116,10 +117,14 @@ def _scene_file(name):
 @pytest.mark.parametrize("name, expected", [("box_area_v3", True), ("veach_v05", False)])
 def test_split_where_few_camera_rays_hit_microfacet_materials(name, expected):
     """box_area_v3: 7% of the camera rays hit its microfacet materials (split); veach_v05:
-    its glossy plates fill most of the film (not split)."""
+    its glossy plates fill most of the film (not split). Its 32x24 film takes 64 passes per
+    kernel call, enough to split: tests/test_mitsuba_render.py checks those renders against
+    Mitsuba 3."""
     scene = _scene_file(name)
     cfg = RenderConfig(strategy="power", techniques=("bsdf", "area"))
     assert prepare(scene, cfg).split_materials is expected
+    assert (scene.sensor.width, scene.sensor.height) == (32, 24)
+    assert 32 * 24 * passes.MAX_PASSES_PER_CALL >= I.SPLIT_MIN_SAMPLES
 
 
 def test_no_split_without_both_diffuse_and_microfacet_materials():

@@ -173,13 +173,10 @@ def _for_light(scene: SceneArrays, techniques: "TechniqueSet", idx, fn):
     return out
 
 
-def _gather_materials(scene: SceneArrays, ids) -> B.MaterialParams:
-    return B.MaterialTable(scene.materials).gather(ids)
-
-
 #: Kernel calls of at least this many samples split them by material (`MaterialSplit`) when
-#: asked to (smaller ones gain less than the split costs to compile, about 3 s per kernel).
-SPLIT_MIN_SAMPLES = 1 << 16
+#: asked to: a 32x24 film's 64 passes per call (49,152 samples) and up. Smaller calls gain
+#: less than the split costs to compile (about 3 s per kernel).
+SPLIT_MIN_SAMPLES = 1 << 15
 #: `MaterialSplit` chunks: `_bsdf` runs the microfacet code on up to this many chunks of
 #: `1 / MICROFACET_CHUNKS` of a call's samples, as many as the microfacet samples fill.
 MICROFACET_CHUNKS = 8
@@ -187,14 +184,12 @@ _SCAN_ROW = 256  # `_running_count`'s row length
 
 
 class MaterialSplit(NamedTuple):
-    """The samples on microfacet materials (`micro` `[K]`), in order: `at[j]` (`[N, C]`,
-    chunks of C) the `j`-th of them (0 past their `count`), `slot[k]` sample `k`'s index
-    into `at` flattened."""
+    """Which of a call's K samples are on microfacet materials, and where they go."""
 
-    micro: Array
-    at: Array
-    slot: Array
-    count: Array
+    micro: Array  # [K] bool
+    at: Array  # [N, C] their sample indices in order, chunks of C (0 past `count`)
+    slot: Array  # [K] each microfacet sample's index into `at` flattened
+    count: Array  # () how many there are
 
 
 def _running_count(mask):
@@ -239,12 +234,13 @@ def _bsdf(scene: SceneArrays, split: MaterialSplit | None, material_id, fn, *arg
         return with_kinds(tuple(k for k in table.kinds if k != B.LAMBERTIAN), ids[at],
                           *jax.tree.map(lambda a: a[at], args))
 
+    def nothing(*a):
+        return jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), jax.eval_shape(microfacet, *a))
+
     def with_microfacet(diffuse, ids, *args):
         def chunk(_, xs):
             first, at = xs
-            zeros = lambda *a: jax.tree.map(  # noqa: E731
-                lambda s: jnp.zeros(s.shape, s.dtype), jax.eval_shape(microfacet, *a))
-            return None, lax.cond(first < split.count, microfacet, zeros, ids, at, *args)
+            return None, lax.cond(first < split.count, microfacet, nothing, ids, at, *args)
 
         size = split.at.shape[1]
         starts = jnp.arange(MICROFACET_CHUNKS, dtype=jnp.int32) * size
