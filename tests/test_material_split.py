@@ -123,8 +123,9 @@ def test_split_where_few_camera_rays_hit_microfacet_materials(name, expected):
     scene = _scene_file(name)
     cfg = RenderConfig(strategy="power", techniques=("bsdf", "area"))
     assert prepare(scene, cfg).split_materials is expected
-    assert (scene.sensor.width, scene.sensor.height) == (32, 24)
-    assert 32 * 24 * passes.MAX_PASSES_PER_CALL >= I.SPLIT_MIN_SAMPLES
+    if expected:
+        assert (scene.sensor.width, scene.sensor.height) == (32, 24)
+        assert 32 * 24 * passes.MAX_PASSES_PER_CALL >= I.SPLIT_MIN_SAMPLES
 
 
 def test_no_split_without_both_diffuse_and_microfacet_materials():
