@@ -2,7 +2,7 @@
 microfacet BSDF code on the samples on microfacet materials only, gathered in chunks, the
 diffuse lobe on all. The same samples through the split and the unsplit code must agree:
 per BSDF call with every share of microfacet samples (none, one chunk, several, all) and
-per render on both intersection paths, where some tiles hold no microfacet sample at all.
+per render, where some tiles hold no microfacet sample at all.
 """
 
 import dataclasses
@@ -90,13 +90,14 @@ def _boards_scene() -> Scene:
                                     rect_light((0.0, 0.0, 1.5), (0.3, 0.3), 4.0)))
 
 
-@pytest.mark.parametrize("intersect", ["kernel", "embree"])
-def test_split_render_matches_unsplit(intersect, monkeypatch):
+def test_split_render_matches_unsplit(monkeypatch):
     """A render in tiles of 96 samples, split into chunks of 6, equals the unsplit render:
-    of its four tiles two hold no microfacet sample, the others fill 2 and 3 chunks."""
+    of its four tiles two hold no microfacet sample, the others fill 2 and 3 chunks. (The
+    in-kernel path shares the kernels' code; tests/test_mitsuba_render.py checks its split
+    renders of meshlight_v05 against Mitsuba 3.)"""
     scene = _boards_scene()
     cfg = RenderConfig(strategy="power", techniques=("bsdf", "area"), spp=4, seed=2,
-                       tile_pixels=96, intersect=intersect)
+                       tile_pixels=96, intersect="embree")
     assert prepare(scene, cfg).split_materials
     monkeypatch.setattr(I, "SPLIT_MIN_SAMPLES", 64)
     monkeypatch.setattr(I, "MICROFACET_CHUNKS", 16)
@@ -114,12 +115,13 @@ def _scene_file(name):
         return load_scene(SCENES / f"{name}.xml")
 
 
-@pytest.mark.parametrize("name, expected", [("box_area_v3", True), ("veach_v05", False)])
+@pytest.mark.parametrize("name, expected", [("box_area_v3", True), ("meshlight_v05", True),
+                                            ("veach_v05", False)])
 def test_split_where_few_camera_rays_hit_microfacet_materials(name, expected):
-    """box_area_v3: 7% of the camera rays hit its microfacet materials (split); veach_v05:
-    its glossy plates fill most of the film (not split). Its 32x24 film takes 64 passes per
-    kernel call, enough to split: tests/test_mitsuba_render.py checks those renders against
-    Mitsuba 3."""
+    """box_area_v3 and meshlight_v05: 7% and 6% of the camera rays hit their microfacet
+    materials (split); veach_v05: its glossy plates fill most of the film (not split). The
+    split scenes' 32x24 films take 64 passes per kernel call, enough to split:
+    tests/test_mitsuba_render.py checks those renders against Mitsuba 3."""
     scene = _scene_file(name)
     cfg = RenderConfig(strategy="power", techniques=("bsdf", "area"))
     assert prepare(scene, cfg).split_materials is expected
