@@ -8,11 +8,12 @@
 3. Samples/s of jaxmis `power` (bsdf + the light technique Mitsuba uses) and Mitsuba 3
    `direct` (emitter_samples = bsdf_samples = 1, power heuristic; `llvm_ad_rgb` when it works,
    probed in a subprocess, else `scalar_rgb`) on each validation scene (`tests/scenes`) at
-   32x24, 256x256 and 1920x1080, interleaved, best of rounds, both warm.
+   32x24, 256x256 and 1920x1080, interleaved, both warm: the best of rounds and the median
+   of the rounds' paired ratios.
 4. `optimal` vs `power` time per pass.
 
 Writes `results/bench/render.{json,md}` (atomically).
-Usage: python benchmarks/bench_render.py [--rounds 2] [--quick] [--out results/bench]
+Usage: python benchmarks/bench_render.py [--rounds 4] [--quick] [--out results/bench]
 """
 
 import argparse
@@ -179,22 +180,26 @@ def throughput(names, films, rounds, mitsuba, bar) -> list:
             pixels = width * height
             spp = max(2, SAMPLES[(width, height)] // pixels)
             cfg = _config(scene, spp=spp)
-            row = {"scene": name, "film": f"{width}x{height}", "spp": spp, "jaxmis": 0.0}
+            row = {"scene": name, "film": f"{width}x{height}", "spp": spp}
             mscene = mitsuba.load(scene) if mitsuba else None
             if mitsuba:
                 mitsuba.render(mscene, spp, 99)  # compile its kernels
-                row["mitsuba"] = 0.0
+            ours, theirs = [], []
             for r in range(rounds):
                 stats = render(scene, dataclasses.replace(cfg, seed=r), progress=False).stats
-                row["jaxmis"] = max(row["jaxmis"], stats["samples_per_second"])
+                ours.append(stats["samples_per_second"])
                 row["compile_seconds"] = stats["compile_seconds"]
                 row["intersection"] = stats["intersection"]
                 row["passes_per_call"] = stats["passes_per_call"]
                 if mitsuba:
-                    row["mitsuba"] = max(row["mitsuba"],
-                                         pixels * spp / mitsuba.render(mscene, spp, r)[1])
+                    theirs.append(pixels * spp / mitsuba.render(mscene, spp, r)[1])
+            row["jaxmis"] = max(ours)
             if mitsuba:
+                row["mitsuba"] = max(theirs)
                 row["ratio"] = row["jaxmis"] / row["mitsuba"]
+                # each round's renders run back to back: steadier on a machine whose speed
+                # drifts than the maxima, which may come from different phases
+                row["paired_ratio"] = float(np.median(np.array(ours) / np.array(theirs)))
             rows.append(row)
             bar.update(1)
     return rows
@@ -249,13 +254,16 @@ def markdown(res) -> str:
                      + " |")
         lines.append("")
     lines += ["## jaxmis `power` vs Mitsuba 3 `direct`", "",
-              "| scene | film | spp | intersection | passes/call | jaxmis | Mitsuba | ratio |",
-              "|---|---|---|---|---|---|---|---|"]
+              "jaxmis and Mitsuba: the best of the rounds; ratio: of those; paired: the median "
+              "of each round's ratio.", "",
+              "| scene | film | spp | intersection | passes/call | jaxmis | Mitsuba | ratio | "
+              "paired |", "|---|---|---|---|---|---|---|---|---|"]
     for r in res["throughput"]:
-        ratio = f"{r['ratio']:.2f}" if "ratio" in r else "-"
+        ratio, paired = ((f"{r['ratio']:.2f}", f"{r['paired_ratio']:.2f}") if "ratio" in r
+                         else ("-", "-"))
         lines.append(f"| {r['scene']} | {r['film']} | {r['spp']} | {r['intersection']} | "
                      f"{r['passes_per_call']} | {m(r['jaxmis'])} | "
-                     f"{m(r['mitsuba']) if 'mitsuba' in r else '-'} | {ratio} |")
+                     f"{m(r['mitsuba']) if 'mitsuba' in r else '-'} | {ratio} | {paired} |")
     o = res["optimal_vs_power"]
     lines += ["", f"`optimal` / `power` time per pass ({o['scene']} {o['film']}, {o['spp']} spp, "
               f"{o['rounds']} alternating rounds): {o['ratio']:.2f} (minima), "
@@ -265,7 +273,7 @@ def markdown(res) -> str:
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--rounds", type=int, default=4)
     ap.add_argument("--quick", action="store_true", help="two scenes, two films")
     ap.add_argument("--out", type=Path, default=ROOT / "results" / "bench")
     args = ap.parse_args()
