@@ -150,9 +150,9 @@ def prepare(scene: Scene, config, dtype=jnp.float32) -> PreparedScene:
         if len(rows.quads) + len(rows.singles) <= EMITTERS_FIRST_MAX_ROWS:
             emitters_first = rows
     triangles = layout if in_kernel else None
-    kinds = np.array([m.kind for m in materials])
-    split = (B.LAMBERTIAN in kinds and np.any(kinds != B.LAMBERTIAN)
-             and _microfacet_share(tracer, camera, kinds[prim_material]) <= SPLIT_MAX_SHARE)
+    kinds = arrays.materials.kinds  # those present
+    split = (B.LAMBERTIAN in kinds and len(kinds) > 1 and _microfacet_share(
+        tracer, camera, np.asarray(arrays.materials.kind)[prim_material]) <= SPLIT_MAX_SHARE)
     return PreparedScene(tracer, arrays, camera, techniques, in_kernel, material_names,
                          tuple(light_names), config.camera_jitter, config.visibility,
                          emitter_tracer, triangles, emitters_first, bool(split))
