@@ -46,19 +46,24 @@ class Layout(NamedTuple):
         return Layout(jax.tree.structure(one), [a.shape != b.shape for a, b in zip(
             jax.tree.leaves(one), jax.tree.leaves(two))], jax.tree.leaves(image))
 
-    def tile_of(self, leaves, t: int, tile: int):
-        """Tile `t`'s accumulators from the image-wide `leaves` (padding pixels repeat the
-        last pixel, as the pipeline's do)."""
-        rows = np.minimum(np.arange(t * tile, (t + 1) * tile), self.image[0].shape[0] - 1)
+    def tile_of(self, leaves, rows):
+        """The accumulators of the tile of pixels `rows` from the image-wide `leaves`."""
         return jax.tree.unflatten(self.tree, [jnp.asarray(a[rows] if p else a)
                                               for a, p in zip(leaves, self.per_pixel)])
 
-    def image_of(self, acc) -> list:
-        """The image-wide leaves of the tiles' accumulators `acc`."""
+    def image_of(self, acc, order) -> list:
+        """The image-wide leaves of the tiles' accumulators `acc`, whose pixels are `order`
+        (then padding)."""
         tiles = [jax.tree.leaves(a) for a in acc]
-        n = self.image[0].shape[0]
-        return [np.concatenate([np.asarray(t[i]) for t in tiles])[:n] if p
+        return [pixel_order(np.concatenate([np.asarray(t[i]) for t in tiles]), order) if p
                 else np.asarray(tiles[0][i]) for i, p in enumerate(self.per_pixel)]
+
+
+def pixel_order(a, order):
+    """`a` (leading axis: the pixels `order`, then padding) in image order."""
+    out = np.empty((len(order), *a.shape[1:]), a.dtype)
+    out[order] = a[:len(order)]
+    return out
 
 
 def checkpoint_key(scene: Scene, config, prepared: PreparedScene,
@@ -80,9 +85,9 @@ def checkpoint_key(scene: Scene, config, prepared: PreparedScene,
         "camera_jitter": config.camera_jitter, "visibility": config.visibility}))
 
 
-def write_checkpoint(path, key: dict, snapshot, layout: Layout) -> None:
+def write_checkpoint(path, key: dict, snapshot, layout: Layout, order) -> None:
     passes, acc, hist = snapshot
-    leaves = layout.image_of(acc) + [np.asarray(h) for h in hist]
+    leaves = layout.image_of(acc, order) + [np.asarray(h) for h in hist]
     path = Path(path)
     with io.atomic_paths(path, path.with_name(path.name + ".json")) as (npz, meta):
         with open(npz, "wb") as file:

@@ -4,7 +4,8 @@ A work item is one tile of pixels for `npasses` consecutive passes (a small film
 passes per kernel call, so per-call costs are shared). Each sample's random numbers come from
 (seed, pass, pixel, dimension) alone (`rng`), so images do not depend on tiling or threads.
 
-Two ways through an item:
+Pixels that cannot see the scene (the background) are ordered last, and their samples are
+not shaded (`SEEN_STEPS`). Two ways through an item:
 
 - in-kernel (`PreparedScene.in_kernel`, scenes of a few dozen primitives): one jitted kernel
   makes the camera rays, intersects them and the technique rays by looping over the
@@ -28,7 +29,7 @@ import collections
 import functools
 import os
 import time
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import NamedTuple
 
 import jax
@@ -38,6 +39,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ..geometry.camera import pixel_rays
 from ..geometry.inkernel import Rows, TriangleLayout, closest_hits, triangle_rows
+from ..geometry.sphere import spheres_closest_hit
 from .integrator import (
     BSDF,
     RANDOMS_PER_SLOT,
@@ -51,7 +53,7 @@ from .integrator import (
     stack_evaluation,
     triangle_t,
 )
-from .prepare import PreparedScene
+from .prepare import PreparedScene, seen_pixels
 from .rng import seed_word, uniforms
 from .vec import Vec3
 
@@ -68,8 +70,19 @@ FIXED_JITTER_SEED = seed_word(0)  # `Static.camera_jitter` off: the jitter of se
 # Work items in flight at once. Embree path: traced concurrently on worker threads; more items
 # keep both cores busy through each item's Embree calls and kernels (box_area_v3 on 2 cores,
 # 256x256 to 1080p: 8 items 10-17% faster than 2, no gain beyond). In-kernel path: items
-# dispatched ahead (4 or 8 measured 4-9% slower than 2).
-IN_FLIGHT = {"embree": 8, "kernel": 2}
+# dispatched ahead (4 or 8 measured 4-9% slower than 2); with a seen prefix (`SEEN_STEPS`),
+# on worker threads that wait for the camera hits (spheres_v05, meshlight_v05 at 256x256:
+# 3 items 3-9% faster than 2, 4 no faster than 3).
+IN_FLIGHT = {"embree": 8, "kernel": 2, "kernel_seen": 3}
+#: Seen prefix (one device): the film's pixels are ordered so that those whose footprint may
+#: see the scene (`prepare.seen_pixels`) come first, and a tile's shading, technique rays and
+#: evaluation run on the prefix that holds them, in steps of 1/SEEN_STEPS of the tile, where
+#: that is at most SEEN_MAX_SHARE of it. The other pixels' camera rays escape (checked every
+#: item, else it runs whole) and their samples' evaluations are constants (`_finish`).
+#: box_area_v3 (a third of the film sees nothing) 1.24x faster at 256x256, 1.10x at 1080p;
+#: spheres_v05 and meshlight_v05 (a seventh) 1.12x and 1.16x at 256x256.
+SEEN_STEPS = 16
+SEEN_MAX_SHARE = 0.875
 MIN_DEVICE_PIXELS = 8192  # smaller shards are not worth a device (dispatch costs)
 # Passes per kernel call at most: compile time grows with their number at the extremes
 # (veach 8x8: 8 s at 16 passes, 115 s at 1024). On 32x24 films, 64 passes per call ran 1.4-1.5x
@@ -188,12 +201,27 @@ def _evaluate(arrays: SceneArrays, sh, hit_prim, visible, hit_t, *, st: Static):
     return evaluate(arrays, st.techniques, sh, hit_prim, visible, st.eps, hit_t)
 
 
-def _in_kernel_pass(arrays: SceneArrays, cam, seed, pass0, pixels, st: Static):
-    """`(parts, sh, prim, hit_prim, visible)` of one item, all on the device."""
+def _in_kernel_pass(arrays: SceneArrays, cam, seed, pass0, pixels, st: Static, *, seen=None,
+                    timing=None):
+    """`(parts, sh, prim, hit_prim, visible)` of one item, all on the device. `seen` as in
+    `_trace_embree` (the check of the other pixels' camera hits waits for them)."""
     prim, t = _camera_hits(arrays, cam, seed, pass0, pixels, st=st)
+    if seen is not None:
+        prefix = _seen_split(prim, t, npasses=st.npasses, n=seen.shape[0])
+        if bool(prefix[2]):
+            timing["whole"] = timing.get("whole", 0) + 1
+        else:
+            (prim, t, _), pixels = prefix, seen
     sh = _shade(arrays, cam, seed, pass0, pixels, prim, t, st=st)
     hit_prim, visible, hit_t = _technique_hits(arrays, sh, st=st)
     return _evaluate(arrays, sh, hit_prim, visible, hit_t, st=st), sh, prim, hit_prim, visible
+
+
+@functools.partial(jax.jit, static_argnames=("npasses", "n"))
+def _seen_split(prim, t, *, npasses: int, n: int):
+    """Camera hits `(prim, t)` of each pass's first `n` pixels, and whether another hits."""
+    prim, t = (a.reshape(npasses, -1) for a in (prim, t))
+    return prim[:, :n].reshape(-1), t[:, :n].reshape(-1), jnp.any(prim[:, n:] >= 0)
 
 
 @functools.partial(jax.jit, static_argnames="st")
@@ -267,9 +295,13 @@ def _evaluate_embree(arrays: SceneArrays, sh, tri_prim, tri_t, tri_blocked, firs
 
 
 @functools.partial(jax.jit, static_argnames=("npasses", "devices", "num_materials",
-                                             "num_lights"))
-def _finish(parts, sh, *, npasses: int, devices: int, num_materials: int, num_lights: int):
-    """Evaluations, emission and `NonFinite` counts, stacked by pass."""
+                                             "num_lights", "pixels"))
+def _finish(parts, sh, *, npasses: int, devices: int, num_materials: int, num_lights: int,
+            pixels: int | None = None):
+    """Evaluations, emission and `NonFinite` counts, stacked by pass. With `pixels`, the
+    samples are of each pass's first pixels of a tile of that many: the others' camera rays
+    escaped, and they get what `evaluate` gives such samples (no value, only their own
+    technique's density)."""
     ev = stack_evaluation(parts)
     emission = jnp.stack(sh.emission, -1)
     emission_ok = jnp.all(jnp.isfinite(emission), -1)
@@ -300,8 +332,16 @@ def _finish(parts, sh, *, npasses: int, devices: int, num_materials: int, num_li
     pixel_bad = jnp.sum(ev.bad, -1, dtype=jnp.int32) + emission_bad
     materials, lights = jax.lax.cond(jnp.any(pixel_bad > 0), histograms, none, by_material,
                                      by_light, emission_bad)
-    return (Evaluation(per_pass(ev.f), per_pass(ev.pdfs), per_pass(ev.bad)),
-            per_pass(emission), NonFinite(per_pass(pixel_bad), materials, lights))
+    def out(a, fill=0):  # per pass, padded to the tile with `fill` per sample
+        a = per_pass(a)
+        pad = (pixels or a.shape[1]) - a.shape[1]
+        if pad == 0:
+            return a
+        fill = jnp.broadcast_to(jnp.asarray(fill, a.dtype), (npasses, pad, *a.shape[2:]))
+        return jnp.concatenate([a, fill], 1)
+
+    return (Evaluation(out(ev.f), out(ev.pdfs, jnp.eye(ev.pdfs.shape[-1])), out(ev.bad)),
+            out(emission), NonFinite(out(pixel_bad), materials, lights))
 
 
 def _static(p: PreparedScene, npasses: int, devices: int = 1) -> Static:
@@ -319,14 +359,18 @@ def _put(like, a, slot_axis=False):
 
 
 def _trace_embree(p: PreparedScene, arrays, cam, seed, pass0, pixels, st: Static, timing: dict,
-                  *, full=False):
+                  *, seen=None, full=False):
     """One item through Embree: `(parts, sh, prim, tri results)`; `timing` gets the Embree
-    time and the time waited on kernels."""
+    time and the time waited on kernels. `seen`: the first `seen.shape[0]` of `pixels`
+    (those that may see the scene), shaded alone where every other pixel's camera ray of
+    the item escapes (`timing["whole"]` counts the items where one did not)."""
     tech, tracer = st.techniques, p.tracer
     t0 = time.perf_counter()
     o, d = (np.asarray(a) for a in _camera_rays(cam, seed, pass0, pixels, st=st))
     t1 = time.perf_counter()
     prim, _ = tracer.triangle_hits(o, d, with_t=False)  # the kernel finds t (cheaper)
+    if seen is not None:
+        prim, pixels = _seen_prefix(tracer, o, d, prim, pixels, seen, st.npasses, timing)
     t2 = time.perf_counter()
     sh, cam_prim, ro, rd, rt, first = _shade_rays(arrays, cam, seed, pass0, pixels,
                                                   _put(pixels, prim), st=st)
@@ -340,6 +384,21 @@ def _trace_embree(p: PreparedScene, arrays, cam, seed, pass0, pixels, st: Static
                                 for a in (hit_prim, hit_t, blocked))
     out = _evaluate_embree(arrays, sh, hit_prim, hit_t, blocked, first, st=st, full=full)
     return out, sh, cam_prim
+
+
+def _seen_prefix(tracer, o, d, prim, pixels, seen, npasses: int, timing: dict):
+    """`(prim, pixels)` of the seen prefix of each pass, or as given where a ray of the
+    rest hits a triangle or a sphere."""
+    k, n = pixels.shape[0], seen.shape[0]
+    rest = np.s_[:, n:]
+    escaped = not np.any(prim.reshape(npasses, k)[rest] >= 0)
+    if escaped and tracer.num_spheres:
+        o, d = (a.reshape(npasses, k, 3)[rest].reshape(-1, 3) for a in (o, d))
+        escaped = not np.any(spheres_closest_hit(tracer.spheres, o, d)[1] >= 0)
+    if not escaped:
+        timing["whole"] = timing.get("whole", 0) + 1
+        return prim, pixels
+    return np.ascontiguousarray(prim.reshape(npasses, k)[:, :n]).reshape(-1), seen
 
 
 def embree_technique_hits(p: PreparedScene, names, ro, rd, rt, first,
@@ -403,15 +462,47 @@ class Pipeline:
         self.arrays, self.seed, self.cam = jax.device_put(
             (self.arrays, np.asarray(seed_word(seed)),
              cam.kernel_params(self.arrays.radii.dtype)), replicated)
-        self.pixels = [jax.device_put(np.minimum(np.arange(t * self.tile, (t + 1) * self.tile),
-                                                 self.num_pixels - 1).astype(np.int32), split)
-                       for t in range(self.n_tiles)]
+        # the pixels in tile order (tile t: order[t * tile:], the last repeated as padding),
+        # each tile's seen prefix (None: shade it whole), on the device
+        self.order, self.rows, prefixes = self._tiling(
+            seen_pixels(prepared.tracer, cam) if n_dev == 1 else None)
+        self.pixels = [jax.device_put(r, split) for r in self.rows]
+        self.seen = [None if n is None else jax.device_put(r[:n], split)
+                     for r, n in zip(self.rows, prefixes)]
+        self.shaded_share = sum(n or self.tile for n in prefixes) / (self.n_tiles * self.tile)
+        waits = not prepared.in_kernel or any(a is not None for a in self.seen)
         if in_flight is None:
-            in_flight = IN_FLIGHT["kernel" if prepared.in_kernel else "embree"]
+            in_flight = IN_FLIGHT[("kernel_seen" if waits else "kernel") if prepared.in_kernel
+                                  else "embree"]
         self.sync, self.in_flight = sync, max(1, in_flight)
         self.timing = {"embree": 0.0, "jax": 0.0}
+        self.whole_items = 0  # items with a seen prefix that ran whole (see `_trace_embree`)
         self._pool = (ThreadPoolExecutor(self.in_flight)
-                      if not prepared.in_kernel and self.in_flight > 1 and not sync else None)
+                      if waits and self.in_flight > 1 and not sync else None)
+
+    def _tiling(self, seen):
+        """`(order, rows, prefixes)`: the pixels ordered seen ones first (`seen`, `[H * W]`
+        bool, or None), each tile's pixels, and the number of its first pixels that holds
+        its seen ones, rounded up to a step of 1/SEEN_STEPS of the tile (None where that is
+        more than SEEN_MAX_SHARE of it; the order stays the image's where all are None)."""
+        def rows_of(order):
+            last = self.num_pixels - 1
+            return [order[np.minimum(np.arange(t * self.tile, (t + 1) * self.tile), last)]
+                    for t in range(self.n_tiles)]
+
+        image_order = np.arange(self.num_pixels, dtype=np.int32)
+        if seen is None:
+            return image_order, rows_of(image_order), [None] * self.n_tiles
+        step = -(-self.tile // SEEN_STEPS)
+        prefixes = []
+        for t in range(self.n_tiles):
+            n = int(np.clip(seen.sum() - t * self.tile, 1, self.tile))
+            n = min(-(-n // step) * step, self.tile)
+            prefixes.append(n if n <= SEEN_MAX_SHARE * self.tile else None)
+        if all(n is None for n in prefixes):
+            return image_order, rows_of(image_order), prefixes
+        order = np.argsort(~seen, kind="stable").astype(np.int32)
+        return order, rows_of(order), prefixes
 
     def place(self, tree):
         """Put per-pixel arrays (leading axis: the tile's pixels) where the tile's samples
@@ -422,19 +513,25 @@ class Pipeline:
     def _item(self, tile: int, pass0: int):
         """Dispatch one work item; returns what `_collect` resolves."""
         args = (self.cam, self.seed, jnp.int32(pass0), self.pixels[tile])
-        if self.p.in_kernel:
+        seen = self.seen[tile]
+        if self.p.in_kernel and seen is None:  # dispatched ahead, nothing to wait for
             start = time.perf_counter()
             parts, sh, *_ = _in_kernel_pass(self.arrays, *args, self.st)
             out = self._finish(parts, sh)
             if self.sync:
                 jax.block_until_ready(out)
-            self.timing["jax"] += time.perf_counter() - start
-            return out
+            return out, {"jax": time.perf_counter() - start}
 
         def work():
             timing = {"embree": 0.0, "jax": 0.0}
-            parts, sh, _ = _trace_embree(self.p, self.arrays, *args, self.st, timing)
             start = time.perf_counter()
+            if self.p.in_kernel:
+                parts, sh, *_ = _in_kernel_pass(self.arrays, *args, self.st, seen=seen,
+                                                timing=timing)
+            else:
+                parts, sh, _ = _trace_embree(self.p, self.arrays, *args, self.st, timing,
+                                             seen=seen)
+                start = time.perf_counter()
             out = self._finish(parts, sh)
             jax.block_until_ready(out)
             timing["jax"] += time.perf_counter() - start
@@ -445,21 +542,25 @@ class Pipeline:
     def _finish(self, parts, sh):
         a = self.arrays
         return _finish(parts, sh, npasses=self.st.npasses, devices=self.st.devices,
-                       num_materials=a.materials.kind.shape[0], num_lights=a.lights.kind.shape[0])
+                       num_materials=a.materials.kind.shape[0], num_lights=a.lights.kind.shape[0],
+                       pixels=self.tile)
 
     def _collect(self, handle):
-        if self.p.in_kernel:
-            return handle
-        out, timing = handle.result() if self._pool else handle
+        out, timing = handle.result() if isinstance(handle, Future) else handle
+        self.whole_items += timing.pop("whole", 0)
         for k, v in timing.items():
             self.timing[k] += v
         return out
 
     def warm_up(self) -> ItemResult:
-        """Compile by running one discarded item (a pass index no render uses)."""
+        """Compile by running discarded items (a pass index no render uses), one per shape of
+        the tiles' kernels; returns tile 0's."""
         pass0 = 2**31 - 1 - self.st.npasses
-        out = jax.block_until_ready(self._collect(self._item(0, pass0)))
-        return ItemResult(0, pass0, self.st.npasses, *out)
+        shapes = {None if a is None else a.shape[0]: t for t, a in reversed(list(enumerate(
+            self.seen)))}
+        outs = {t: jax.block_until_ready(self._collect(self._item(t, pass0)))
+                for t in sorted(shapes.values())}
+        return ItemResult(0, pass0, self.st.npasses, *outs[0])
 
     def run(self, first_pass: int, count: int):
         """`ItemResult`s of passes `first_pass .. first_pass + count - 1` for every tile, in

@@ -21,7 +21,14 @@ from tqdm import tqdm
 from .. import io
 from ..estimators import Power, Single, Strategy, make_strategy
 from ..solve import SolveStatus
-from .checkpoint import Layout, checkpoint_key, read_checkpoint, write_checkpoint, zero_tile
+from .checkpoint import (
+    Layout,
+    checkpoint_key,
+    pixel_order,
+    read_checkpoint,
+    write_checkpoint,
+    zero_tile,
+)
 from .gradient import fixed_intersection_estimate
 from .passes import Pipeline, trace_pass
 from .prepare import PreparedScene, prepare
@@ -209,7 +216,7 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
         acc = [pipeline.place(zero_tile(strategy, counts, tile, dtype))
                for _ in range(n_tiles)]
     else:
-        acc = [pipeline.place(layout.tile_of(loaded[0], t, tile)) for t in range(n_tiles)]
+        acc = [pipeline.place(layout.tile_of(loaded[0], rows)) for rows in pipeline.rows]
         hist = loaded[1]
     timing = {"strategy": 0.0, "checkpoint": 0.0}
     # Compile every kernel on a discarded pass first, so timings and time budgets measure
@@ -238,7 +245,7 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
 
     def save(snap):
         s0 = time.perf_counter()
-        write_checkpoint(checkpoint, key, snap, layout)
+        write_checkpoint(checkpoint, key, snap, layout, pipeline.order)
         timing["checkpoint"] += time.perf_counter() - s0
 
     with tqdm(total=None if config.time_budget else spp, initial=passes, unit="pass",
@@ -293,11 +300,14 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
         layer_parts.append({k: np.asarray(v) for k, v in est.layers.items()})
     timing["strategy"] += time.perf_counter() - s0
     wall = time.perf_counter() - start + training_seconds
-    emission = np.concatenate([np.asarray(a[1], np.float64) for a in acc])[:pixels_total]
-    nonfinite = np.concatenate([np.asarray(a[2]) for a in acc])[:pixels_total]
-    image = np.concatenate(images)[:pixels_total] + emission / passes
+    def in_order(parts):
+        return pixel_order(np.concatenate(parts), pipeline.order)
+
+    emission = in_order([np.asarray(a[1], np.float64) for a in acc])
+    nonfinite = in_order([np.asarray(a[2]) for a in acc])
+    image = in_order(images) + emission / passes
     image = image.reshape(cam.height, cam.width, 3).astype(np.float32)
-    all_layers = {k: np.concatenate([lp[k] for lp in layer_parts])[:pixels_total]
+    all_layers = {k: in_order([lp[k] for lp in layer_parts])
                   for k in layer_parts[0]} | {"nonfinite": nonfinite}
     layers = {k: v.reshape((cam.height, cam.width) + v.shape[1:]).astype(np.float32)
               for k, v in all_layers.items()} if config.layers else {}
@@ -321,6 +331,9 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
         "phase_seconds": {**pipeline.timing, **timing}, "compile_seconds": compile_seconds,
         "intersection": "kernel" if prepared.in_kernel else "embree",
         "passes_per_call": pipeline.passes_per_call,
+        # Embree path: samples shaded per pass (the seen prefixes, see `passes.SEEN_STEPS`),
+        # and work items that ran whole because a camera ray outside them hit
+        "shaded_share": pipeline.shaded_share, "whole_items": pipeline.whole_items,
         "nonfinite_samples": bad, "nonfinite_sources": sources,
         "config": dataclasses.asdict(config) | {"strategy": {
             "name": strategy.name, **dataclasses.asdict(strategy)}},
