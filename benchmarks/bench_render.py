@@ -4,7 +4,8 @@
    camera rays, the in-kernel primitive loop's rays/s, and the samples/s that 3 rays per
    sample (camera, BSDF, shadow) allow.
 2. Budget: where a pass spends its time, stage by stage (each stage blocked on, so the sum
-   exceeds an overlapped pass), in-kernel and Embree, against the ceiling.
+   exceeds an overlapped pass), in-kernel and Embree, against the ceiling; every pixel is
+   shaded (a render shades only the seen prefix, `passes.SEEN_STEPS`).
 3. Samples/s of jaxmis `power` (bsdf + the light technique Mitsuba uses) and Mitsuba 3
    `direct` (emitter_samples = bsdf_samples = 1, power heuristic; `llvm_ad_rgb` when it works,
    probed in a subprocess, else `scalar_rgb`) on each validation scene (`tests/scenes`) at
@@ -243,7 +244,8 @@ def markdown(res) -> str:
     lines += ["", f"In-kernel intersection up to {IN_KERNEL_MAX_ROWS} rows (a triangle, or "
               "two forming a parallelogram; `prepare.IN_KERNEL_MAX_ROWS`).", ""]
     for name, b in res["budget"].items():
-        lines += [f"## Budget: {name} 256x256, ms per pass (stages blocked on, one device)", "",
+        lines += [f"## Budget: {name} 256x256, ms per pass (stages blocked on, one device, "
+                  "every pixel shaded)", "",
                   "| stage | " + " | ".join(b) + " |", "|---|" + "---|" * len(b)]
         stages = list(dict.fromkeys(k for v in b.values() for k in v["seconds_per_pass"]))
         for s in stages:

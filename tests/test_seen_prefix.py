@@ -113,3 +113,36 @@ def test_seen_prefix_with_spheres(monkeypatch, intersect):
     res = render(scene, cfg, progress=False)
     assert res.stats["whole_items"] > 0
     np.testing.assert_array_equal(res.image, whole.image)
+
+
+def test_rest_check_sees_spheres_and_grazes():
+    """The Embree path's check of the rays outside the prefix tests the spheres on the host
+    (Embree holds only triangles); a ray that grazes a sphere within 0.1% of its radius
+    counts as a hit, so the item runs whole rather than trust a rounding."""
+    from jaxmis.geometry import RayTracer, Spheres
+
+    tracer = RayTracer(None, Spheres([[0.0, 0.0, 5.0]], [1.0]))
+    o = np.zeros((2 * 4, 3), np.float32)  # 2 passes of 4 pixels, the first 2 seen
+    d = np.tile(np.float32([0, 0, -1]), (8, 1))
+    prim = np.full(8, -1, np.int32)
+    seen, pixels = np.arange(2), np.arange(4)
+
+    def check(d):
+        timing = {}
+        out = passes._seen_prefix(tracer, o, d, prim, pixels, seen, 2, timing)
+        return timing.get("whole", 0), out
+
+    def passing_at(distance):  # the direction whose ray passes the centre at `distance`
+        sin = distance / 5.0
+        return np.float32([sin, 0.0, np.sqrt(1 - sin * sin)])
+
+    whole, (p, px) = check(d)
+    assert whole == 0 and px is seen and p.shape == (4,)
+    for distance in (0.0, 1.0004):  # through the sphere; a graze
+        d2 = d.copy()
+        d2[7] = passing_at(distance)
+        whole, (p, px) = check(d2)
+        assert whole == 1 and px is pixels and p.shape == (8,)
+    d2 = d.copy()
+    d2[7] = passing_at(1.01)
+    assert check(d2)[0] == 0  # a clear miss

@@ -39,7 +39,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ..geometry.camera import pixel_rays
 from ..geometry.inkernel import Rows, TriangleLayout, closest_hits, triangle_rows
-from ..geometry.sphere import spheres_closest_hit
+from ..geometry.sphere import Spheres, spheres_closest_hit
 from .integrator import (
     BSDF,
     RANDOMS_PER_SLOT,
@@ -393,8 +393,10 @@ def _seen_prefix(tracer, o, d, prim, pixels, seen, npasses: int, timing: dict):
     rest = np.s_[:, n:]
     escaped = not np.any(prim.reshape(npasses, k)[rest] >= 0)
     if escaped and tracer.num_spheres:
+        # radii 0.1% larger: a graze counts as a hit (the kernel's arithmetic may differ)
         o, d = (a.reshape(npasses, k, 3)[rest].reshape(-1, 3) for a in (o, d))
-        escaped = not np.any(spheres_closest_hit(tracer.spheres, o, d)[1] >= 0)
+        grown = Spheres(tracer.spheres.centers, tracer.spheres.radii * 1.001)
+        escaped = not np.any(spheres_closest_hit(grown, o, d)[1] >= 0)
     if not escaped:
         timing["whole"] = timing.get("whole", 0) + 1
         return prim, pixels

@@ -230,6 +230,7 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
         warm_rest = _add_passes(warm_rest, _tile_increment(warm), warm.count)
     jax.block_until_ready((strategy.finalize(counts, warm_state), warm_rest))
     pipeline.timing = {k: 0.0 for k in pipeline.timing}
+    pipeline.whole_items = 0
     compile_seconds = time.perf_counter() - compile_start
     if trained:
         compile_seconds += training.stats["compile_seconds"]
@@ -300,6 +301,7 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
         layer_parts.append({k: np.asarray(v) for k, v in est.layers.items()})
     timing["strategy"] += time.perf_counter() - s0
     wall = time.perf_counter() - start + training_seconds
+
     def in_order(parts):
         return pixel_order(np.concatenate(parts), pipeline.order)
 
