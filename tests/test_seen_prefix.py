@@ -15,10 +15,9 @@ from jaxmis.render.prepare import prepare, seen_pixels
 from jaxmis.render.render import RenderConfig, render
 
 SCENES = Path(__file__).parent / "scenes"
-# box_area_v3 at 48x32 through a 60 degree lens: half the film sees nothing; 3 tiles of 512
-# pixels (all, part and none of them seen)
+# box_area_v3 at 48x32 through a 60 degree lens: half the film sees nothing
 CFG = RenderConfig(strategy="optimal", techniques=("bsdf", "area"), spp=4, seed=5,
-                   intersect="embree", tile_pixels=512, layers=True)
+                   intersect="embree", layers=True)
 
 
 def _scene(name="box_area_v3", width=48, height=32, fov=60.0):
@@ -29,14 +28,16 @@ def _scene(name="box_area_v3", width=48, height=32, fov=60.0):
         scene.sensor, width=width, height=height, fov=fov))
 
 
-@pytest.fixture(scope="module")
-def whole():
-    """The render with every pixel shaded."""
+@pytest.fixture(scope="module", params=[512, 1 << 12], ids=["3 tiles", "2 passes per call"])
+def tiling(request):
+    """Tile size, and the render with every pixel shaded: 3 tiles of 512 pixels (all, part
+    and none of them seen), or one tile of the whole film with 2 passes per kernel call."""
+    cfg = dataclasses.replace(CFG, tile_pixels=request.param)
     with pytest.MonkeyPatch.context() as m:
         m.setattr(passes, "SEEN_MAX_SHARE", -1.0)
-        res = render(_scene(), CFG, progress=False)
+        res = render(_scene(), cfg, progress=False)
     assert res.stats["shaded_share"] == 1.0
-    return res
+    return cfg, res
 
 
 def _assert_same(a, b):
@@ -61,35 +62,40 @@ def test_seen_pixels_hold_every_jittered_hit():
     assert hit.sum() > 0.25 * hit.size and not np.any(hit & ~seen)
 
 
-def test_seen_prefix_render_equals_whole(whole):
-    """Several tiles, one of them without a seen pixel: the image and layers are those of
-    shading every pixel, bit for bit, and no item had to run whole."""
-    res = render(_scene(), CFG, progress=False)
+def test_seen_prefix_render_equals_whole(tiling):
+    """The image and layers are those of shading every pixel, bit for bit, and no item had
+    to run whole."""
+    cfg, whole = tiling
+    res = render(_scene(), cfg, progress=False)
     assert res.stats["shaded_share"] < 0.6 and res.stats["whole_items"] == 0
     _assert_same(res, whole)
 
 
-def test_seen_prefix_runs_whole_where_a_ray_outside_hits(monkeypatch, whole):
+def test_seen_prefix_runs_whole_where_a_ray_outside_hits(monkeypatch, tiling):
     """A probe that leaves out seen pixels: the items whose rays outside the prefix hit run
     whole, and the image is still that of shading every pixel."""
     def too_few(tracer, camera):
         seen = seen_pixels(tracer, camera)
         return seen & (np.arange(seen.size) < seen.size // 3)
 
+    cfg, whole = tiling
     monkeypatch.setattr(passes, "seen_pixels", too_few)
-    res = render(_scene(), CFG, progress=False)
+    res = render(_scene(), cfg, progress=False)
     assert res.stats["whole_items"] > 0
     _assert_same(res, whole)
 
 
-def test_seen_prefix_resumes_from_a_checkpoint(tmp_path, whole):
-    """A checkpoint stores the accumulators in image order: resuming on another tiling (one
-    tile, one pass per call) completes the render."""
+def test_checkpoint_in_image_order(tmp_path, monkeypatch, tiling):
+    """A checkpoint written with the seen-first order stores the accumulators in image
+    order: a render in image order (every pixel shaded, one tile) resumes from it."""
+    cfg, whole = tiling
     ck = tmp_path / "ck.npz"
-    render(_scene(), dataclasses.replace(CFG, spp=2), progress=False, checkpoint=ck)
-    resumed = render(_scene(), dataclasses.replace(CFG, tile_pixels=1 << 12), progress=False,
+    half = render(_scene(), dataclasses.replace(cfg, spp=2), progress=False, checkpoint=ck)
+    assert half.stats["shaded_share"] < 0.7
+    monkeypatch.setattr(passes, "SEEN_MAX_SHARE", -1.0)
+    resumed = render(_scene(), dataclasses.replace(cfg, tile_pixels=1 << 12), progress=False,
                      resume=ck)
-    assert resumed.stats["resumed_from_spp"] == 2 and resumed.stats["shaded_share"] < 0.7
+    assert resumed.stats["resumed_from_spp"] == 2 and resumed.stats["shaded_share"] == 1.0
     np.testing.assert_allclose(resumed.image, whole.image, rtol=1e-6, atol=1e-7)
 
 

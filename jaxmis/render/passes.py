@@ -493,7 +493,7 @@ class Pipeline:
                     for t in range(self.n_tiles)]
 
         image_order = np.arange(self.num_pixels, dtype=np.int32)
-        if seen is None:
+        if seen is None or seen.all():  # (all seen: the last tile's padding would be too)
             return image_order, rows_of(image_order), [None] * self.n_tiles
         step = -(-self.tile // SEEN_STEPS)
         prefixes = []

@@ -333,8 +333,8 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
         "phase_seconds": {**pipeline.timing, **timing}, "compile_seconds": compile_seconds,
         "intersection": "kernel" if prepared.in_kernel else "embree",
         "passes_per_call": pipeline.passes_per_call,
-        # Embree path: samples shaded per pass (the seen prefixes, see `passes.SEEN_STEPS`),
-        # and work items that ran whole because a camera ray outside them hit
+        # the share of samples shaded (the seen prefixes, see `passes.SEEN_STEPS`), and the
+        # work items that ran whole because a camera ray outside their prefix hit
         "shaded_share": pipeline.shaded_share, "whole_items": pipeline.whole_items,
         "nonfinite_samples": bad, "nonfinite_sources": sources,
         "config": dataclasses.asdict(config) | {"strategy": {
