@@ -148,7 +148,7 @@ def budget(name, width=256, height=256, passes=4) -> dict:
                 hp, ht, bl = P.embree_technique_hits(p, tech.names, ro, rd, rt, first, stage)
                 parts = stage("spheres + evaluate", P._evaluate_embree, arrays, sh, hp, ht, bl,
                               first, st=st)
-            evs, _, _ = stage("stack (finish)", pipe._finish, parts, sh)
+            evs, _, _ = stage("stack (finish)", pipe._finish, parts, sh, tile)
             return jax.tree.map(lambda a: a[0], evs)
 
         states = [pipe.place(strategy.init(counts, (pipe.tile,), 3, jnp.float32))

@@ -129,6 +129,16 @@ def test_nan_material_counted_per_pixel_and_named():
         render(nan_material_scene(), NAN_CFG, progress=False)
 
 
+def test_nan_sources_leave_out_tile_padding():
+    """Tiles of 48 pixels on the 64-pixel film: the second tile's 32 padding pixels repeat a
+    real one, and the attribution counts only the real pixels' samples."""
+    ok = render(nan_material_scene(), dataclasses.replace(NAN_CFG, max_nonfinite=1.0,
+                                                          tile_pixels=48), progress=False)
+    bad = NAN_CFG.spp * len(NAN_CFG.techniques) * H.WIDTH * H.HEIGHT
+    assert ok.stats["nonfinite_samples"] == bad
+    assert ok.stats["nonfinite_sources"] == {"material of": {"'plane'": bad}, "light": {}}
+
+
 def test_nan_light_counted_per_pixel_and_named():
     ok = render(nan_light_scene(), dataclasses.replace(NAN_CFG, max_nonfinite=1.0),
                 progress=False)

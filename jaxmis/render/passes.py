@@ -296,12 +296,13 @@ def _evaluate_embree(arrays: SceneArrays, sh, tri_prim, tri_t, tri_blocked, firs
 
 @functools.partial(jax.jit, static_argnames=("npasses", "devices", "num_materials",
                                              "num_lights", "pixels"))
-def _finish(parts, sh, *, npasses: int, devices: int, num_materials: int, num_lights: int,
-            pixels: int | None = None):
-    """Evaluations, emission and `NonFinite` counts, stacked by pass. With `pixels`, the
-    samples are of each pass's first pixels of a tile of that many: the others' camera rays
-    escaped, and they get what `evaluate` gives such samples (no value, only their own
-    technique's density)."""
+def _finish(parts, sh, real, *, npasses: int, devices: int, num_materials: int,
+            num_lights: int, pixels: int | None = None):
+    """Evaluations, emission and `NonFinite` counts, stacked by pass; the histograms count
+    the tile's first `real` pixels (the others are padding). With `pixels`, the samples are
+    of each pass's first pixels of a tile of that many: the others' camera rays escaped,
+    and they get what `evaluate` gives such samples (no value, only their own technique's
+    density)."""
     ev = stack_evaluation(parts)
     emission = jnp.stack(sh.emission, -1)
     emission_ok = jnp.all(jnp.isfinite(emission), -1)
@@ -316,6 +317,13 @@ def _finish(parts, sh, *, npasses: int, devices: int, num_materials: int, num_li
         return a.reshape(npasses, -1, *a.shape[3:])
 
     def histograms(by_material, by_light, emission_bad):
+        k = emission_bad.shape[0] // npasses  # each sample's position in the tile
+        position = jnp.broadcast_to(jnp.arange(k, dtype=jnp.int32).reshape(devices, 1, -1),
+                                    (devices, npasses, k // devices)).reshape(-1)
+        counted = position < real
+        by_material, emission_bad = (jnp.where(counted, a, 0) for a in (by_material,
+                                                                       emission_bad))
+        by_light = jnp.where(counted[:, None], by_light, 0)
         rows = jnp.arange(npasses)[:, None]
         materials = jnp.zeros((npasses, num_materials), jnp.int32).at[
             rows, per_pass(sh.material)].add(per_pass(by_material))
@@ -519,7 +527,7 @@ class Pipeline:
         if self.p.in_kernel and seen is None:  # dispatched ahead, nothing to wait for
             start = time.perf_counter()
             parts, sh, *_ = _in_kernel_pass(self.arrays, *args, self.st)
-            out = self._finish(parts, sh)
+            out = self._finish(parts, sh, tile)
             if self.sync:
                 jax.block_until_ready(out)
             return out, {"jax": time.perf_counter() - start}
@@ -534,16 +542,17 @@ class Pipeline:
                 parts, sh, _ = _trace_embree(self.p, self.arrays, *args, self.st, timing,
                                              seen=seen)
                 start = time.perf_counter()
-            out = self._finish(parts, sh)
+            out = self._finish(parts, sh, tile)
             jax.block_until_ready(out)
             timing["jax"] += time.perf_counter() - start
             return out, timing
 
         return self._pool.submit(work) if self._pool else work()
 
-    def _finish(self, parts, sh):
+    def _finish(self, parts, sh, tile: int):
         a = self.arrays
-        return _finish(parts, sh, npasses=self.st.npasses, devices=self.st.devices,
+        real = jnp.int32(min(self.tile, self.num_pixels - tile * self.tile))
+        return _finish(parts, sh, real, npasses=self.st.npasses, devices=self.st.devices,
                        num_materials=a.materials.kind.shape[0], num_lights=a.lights.kind.shape[0],
                        pixels=self.tile)
 
