@@ -127,17 +127,17 @@ class ItemResult(NamedTuple):
     nonfinite: NonFinite  # [T, K], [T, M], [T, L]
 
 
-def _sample_pixels(pixels, st: Static):
-    """The pixel of each of `_samples`' samples."""
-    shape = (st.devices, st.npasses, pixels.shape[0] // st.devices)
-    return jnp.broadcast_to(pixels.reshape(st.devices, 1, -1), shape).reshape(-1)
+def _sample_pixels(pixels, devices: int, npasses: int):
+    """The pixel of each of `_samples`' samples (ordered device shard, pass, pixel)."""
+    shape = (devices, npasses, pixels.shape[0] // devices)
+    return jnp.broadcast_to(pixels.reshape(devices, 1, -1), shape).reshape(-1)
 
 
 def _samples(cam, seed, pass0, pixels, st: Static):
     """Camera rays and slot random numbers for `st.npasses` passes over `pixels`, ordered
     (device shard, pass, pixel): each device's shard holds all passes of its pixels."""
     shape = (st.devices, st.npasses, pixels.shape[0] // st.devices)
-    pixel = _sample_pixels(pixels, st)
+    pixel = _sample_pixels(pixels, st.devices, st.npasses)
     pass_index = (pass0 + jnp.broadcast_to(jnp.arange(st.npasses, dtype=jnp.int32)[:, None],
                                            shape[1:])).reshape(1, -1)
     pass_index = jnp.broadcast_to(pass_index, (st.devices, pass_index.shape[1])).reshape(-1)
@@ -166,8 +166,8 @@ def _camera_hits(arrays: SceneArrays, cam, seed, pass0, pixels, *, st: Static):
 @functools.partial(jax.jit, static_argnames="st")
 def _shade(arrays: SceneArrays, cam, seed, pass0, pixels, prim, t, *, st: Static):
     o, d, u = _samples(cam, seed, pass0, pixels, st)
-    return shade(arrays, st.techniques, o, d, prim, u, _sample_pixels(pixels, st), t,
-                 st.split_materials)
+    return shade(arrays, st.techniques, o, d, prim, u,
+                 _sample_pixels(pixels, st.devices, st.npasses), t, st.split_materials)
 
 
 def _technique_geometry(arrays: SceneArrays, rows: Rows | None, st: Static):
@@ -238,8 +238,8 @@ def _shade_rays(arrays: SceneArrays, cam, seed, pass0, pixels, tri_prim, *, st: 
     [(t, prim)] = closest_hits(None, arrays.centers, arrays.radii,
                                [(o, d, triangle_t(arrays, tri_prim, o, d), tri_prim)],
                                num_triangles=arrays.faces.shape[0])
-    sh = shade(arrays, st.techniques, o, d, prim, u, _sample_pixels(pixels, st), t,
-               st.split_materials)
+    sh = shade(arrays, st.techniques, o, d, prim, u,
+               _sample_pixels(pixels, st.devices, st.npasses), t, st.split_materials)
     rays, first = _emitters_first(arrays, jax.lax.optimization_barrier(
         rays_of(sh, st.techniques, st.eps)), st)
     ro, rd, rt = (jnp.stack([jnp.stack(r[i], -1) if i < 2 else r[i] for r in rays])
@@ -317,10 +317,8 @@ def _finish(parts, sh, real, *, npasses: int, devices: int, num_materials: int,
         return a.reshape(npasses, -1, *a.shape[3:])
 
     def histograms(by_material, by_light, emission_bad):
-        k = emission_bad.shape[0] // npasses  # each sample's position in the tile
-        position = jnp.broadcast_to(jnp.arange(k, dtype=jnp.int32).reshape(devices, 1, -1),
-                                    (devices, npasses, k // devices)).reshape(-1)
-        counted = position < real
+        position = jnp.arange(emission_bad.shape[0] // npasses, dtype=jnp.int32)  # in the tile
+        counted = _sample_pixels(position, devices, npasses) < real
         by_material, emission_bad = (jnp.where(counted, a, 0) for a in (by_material,
                                                                        emission_bad))
         by_light = jnp.where(counted[:, None], by_light, 0)
@@ -567,10 +565,11 @@ class Pipeline:
         """Compile by running discarded items (a pass index no render uses), one per shape of
         the tiles' kernels; returns tile 0's."""
         pass0 = 2**31 - 1 - self.st.npasses
-        shapes = {None if a is None else a.shape[0]: t for t, a in reversed(list(enumerate(
-            self.seen)))}
+        first_of_shape = {}
+        for t, a in enumerate(self.seen):
+            first_of_shape.setdefault(None if a is None else a.shape[0], t)
         outs = {t: jax.block_until_ready(self._collect(self._item(t, pass0)))
-                for t in sorted(shapes.values())}
+                for t in sorted(first_of_shape.values())}
         return ItemResult(0, pass0, self.st.npasses, *outs[0])
 
     def run(self, first_pass: int, count: int):

@@ -174,16 +174,13 @@ def seen_pixels(tracer: RayTracer, camera: PerspectiveCamera, chunk: int = 1 << 
     the pipeline still checks every pass's camera hits)."""
     w, h = camera.width, camera.height
     film = np.stack(np.meshgrid(np.arange(w + 1.0) / w, np.arange(h + 1.0) / h), -1)
-    film = film.reshape(-1, 2)
-    to_world, tan_half = (np.asarray(a, np.float64) for a in camera.kernel_params(jnp.float32))
+    film = film.reshape(-1, 2).astype(np.float32)
     hit = np.zeros(len(film) + chunk, bool)
-    for s in range(0, len(film), chunk):  # fixed-size chunks: one compiled sphere test
-        f = np.zeros((chunk, 2))
+    for s in range(0, len(film), chunk):  # fixed-size chunks: one compiled ray and sphere call
+        f = np.zeros((chunk, 2), np.float32)
         f[:min(chunk, len(film) - s)] = film[s:s + chunk]
-        d = (((1 - 2 * f[:, :1]) * tan_half[0]) * to_world[:3, 0]
-             + ((1 - 2 * f[:, 1:]) * tan_half[1]) * to_world[:3, 1] + to_world[:3, 2])
-        hit[s:s + chunk] = tracer.closest_hit(np.broadcast_to(to_world[:3, 3], d.shape),
-                                              d).prim >= 0
+        hit[s:s + chunk] = tracer.closest_hit(*(np.asarray(a) for a in camera.film_rays(f))
+                                              ).prim >= 0
     corner = np.pad(hit[:len(film)].reshape(h + 1, w + 1), 1)
     # pixel (r, c) has corners (r..r+1, c..c+1); with its neighbours', (r-1..r+2, c-1..c+2)
     return np.any([corner[dy:dy + h, dx:dx + w] for dy in range(4) for dx in range(4)],
