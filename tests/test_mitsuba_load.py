@@ -552,3 +552,113 @@ def test_builtin_scene_file_renders_the_same(name):
 def test_builtin_scene_file_loads_in_mitsuba(name):
     path = BUILTIN_FILES / f"{name}.xml"
     compare_with_mitsuba(path, load_scene(path))
+
+
+# ---------------------------------------------------------------------------------------
+# Numeric attributes and mesh encodings (issue 23)
+# ---------------------------------------------------------------------------------------
+
+#: Every numeric attribute form of the XML layer, with `{v}` where a bad value goes.
+NUMERIC_FORMS = [
+    ('<shape type="cube"><transform name="to_world"><scale x="0.3" y="{v}"/></transform>'
+     "</shape>", "<scale"),
+    ('<shape type="cube"><transform name="to_world"><scale value="{v}"/></transform></shape>',
+     "<scale"),
+    ('<shape type="cube"><transform name="to_world"><translate z="{v}"/></transform></shape>',
+     "<translate"),
+    ('<shape type="cube"><transform name="to_world"><rotate y="1" angle="{v}"/></transform>'
+     "</shape>", "<rotate"),
+    ('<shape type="cube"><transform name="to_world"><rotate x="{v}" angle="3"/></transform>'
+     "</shape>", "<rotate"),
+    ('<shape type="cube"><transform name="to_world"><lookat origin="{v}" target="0 0 1"/>'
+     "</transform></shape>", "<lookat"),
+    ('<shape type="cube"><transform name="to_world"><matrix value="{v}"/></transform></shape>',
+     "<matrix"),
+    ('<shape type="sphere"><float name="radius" value="{v}"/></shape>', "<float"),
+    ('<shape type="sphere"><point name="center" x="1" y="{v}" z="0"/></shape>', "<point"),
+    ('<shape type="sphere"><point name="center" value="{v}"/></shape>', "<point"),
+    ('<shape type="cube"><bsdf type="diffuse"><rgb name="reflectance" value="{v}"/></bsdf>'
+     "</shape>", "<rgb"),
+    ('<shape type="cube"><bsdf type="diffuse"><spectrum name="reflectance" value="{v}"/>'
+     "</bsdf></shape>", "<spectrum"),
+    ('<shape type="cube"><bsdf type="diffuse"><integer name="n" value="{v}"/></bsdf></shape>',
+     "<integer"),
+]
+
+
+@pytest.mark.parametrize("bad", ["", " ", ",", "1_0", "0x10", "abc", "1..2", "\u0663"])
+@pytest.mark.parametrize("form,tag", NUMERIC_FORMS)
+def test_bad_numbers_name_file_line_and_tag(tmp_path, form, tag, bad):
+    p = write(tmp_path, scene_xml(form.replace("{v}", bad)))
+    with pytest.raises(SceneFileError) as e:
+        load_scene(p)
+    msg = str(e.value)
+    assert msg.startswith(f"{p}:{line_of(p, '<shape')}: {tag}"), msg
+
+
+def test_bad_number_on_the_command_line_is_one_line_exit_2(tmp_path, capsys):
+    from jaxmis.cli import main
+
+    p = write(tmp_path, scene_xml(NUMERIC_FORMS[0][0].replace("{v}", "")))
+    assert main(["render", str(p), "--spp", "1", "--out", str(tmp_path / "y.npy")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and f"{p}:{line_of(p, '<scale')}: <scale> y:" in err, err
+
+
+def test_point_light_refusal_names_file_line(tmp_path):
+    from jaxmis.render.prepare import prepare
+
+    scene = load_scene(SCENES / "box_v3.xml")
+    with pytest.raises(ValueError) as e:
+        prepare(scene, RenderConfig())
+    line = line_of(SCENES / "box_v3.xml", '<emitter type="point">')
+    assert str(e.value).startswith(f"{SCENES / 'box_v3.xml'}:{line}: <emitter type='point'>")
+
+
+TRIANGLES = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0.5\nf 1 2 3\nf 2 4 3\n"
+
+
+@pytest.mark.parametrize("encoding,newline", [
+    ("latin-1", "\n"), ("cp1252", "\r\n"), ("utf-8", "\n"), ("utf-8-sig", "\r\n"),
+    ("utf-16", "\n"), ("utf-16", "\r\n"), ("latin-1", "\r")])
+def test_obj_encodings_load(tmp_path, encoding, newline):
+    text = "# Modèle exporté — café\n" + TRIANGLES + "# fin\n"
+    if encoding == "latin-1":
+        text = text.replace("—", "-")
+    (tmp_path / "m.obj").write_bytes(text.replace("\n", newline).encode(encoding))
+    mesh = M.load_mesh(tmp_path / "m.obj")
+    np.testing.assert_array_equal(mesh.vertices, [[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0.5]])
+    np.testing.assert_array_equal(mesh.faces, [[0, 1, 2], [1, 3, 2]])
+
+
+def test_latin1_obj_in_a_scene(tmp_path):
+    (tmp_path / "m.obj").write_bytes(("# caf\xe9\n" + TRIANGLES).encode("latin-1"))
+    p = write(tmp_path, scene_xml("""
+        <shape type="obj"><string name="filename" value="m.obj"/>
+            <boolean name="face_normals" value="true"/></shape>"""))
+    assert load_scene(p).shapes[0].mesh.num_faces == 2
+
+
+def test_ply_header_encodings_load(tmp_path):
+    body = "0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"
+    header = ("ply\nformat ascii 1.0\ncomment créé par l'exportateur\nelement vertex 3\n"
+              "property float x\nproperty float y\nproperty float z\nelement face 1\n"
+              "property list uchar int vertex_indices\nend_header\n")
+    for encoding in ("latin-1", "utf-8-sig"):
+        (tmp_path / "m.ply").write_bytes((header + body).replace("\n", "\r\n").encode(encoding))
+        np.testing.assert_array_equal(M.load_mesh(tmp_path / "m.ply").faces, [[0, 1, 2]])
+
+
+def test_undecodable_mesh_refused_naming_the_file(tmp_path):
+    p = tmp_path / "m.obj"
+    p.write_bytes(TRIANGLES.encode("utf-16-le"))  # no byte-order mark: NUL bytes
+    with pytest.raises(ValueError, match=f"{p}: not a text file"):
+        M.load_mesh(p)
+    p.write_bytes(b"\xff\xfe" + TRIANGLES.encode("utf-16-le")[:-1])  # a cut UTF-16 code unit
+    with pytest.raises(ValueError, match=f"{p}: invalid utf-16-le"):
+        M.load_mesh(p)
+    s = write(tmp_path, scene_xml("""
+        <shape type="obj"><string name="filename" value="m.obj"/>
+            <boolean name="face_normals" value="true"/></shape>"""))
+    with pytest.raises(SceneFileError, match=f"{s}:{line_of(s, 'filename')}: .*m.obj"):
+        load_scene(s)

@@ -7,6 +7,7 @@ The geometric normal of face `(i, j, k)` is `normalize(cross(v_j - v_i, v_k - v_
 from __future__ import annotations
 
 import dataclasses
+import io
 import os
 
 import numpy as np
@@ -135,13 +136,53 @@ def cube(to_world=None) -> TriangleMesh:
     return m if to_world is None else m.transformed(to_world)
 
 
+_BOMS = ((b"\xef\xbb\xbf", "utf-8"), (b"\xff\xfe", "utf-16-le"), (b"\xfe\xff", "utf-16-be"))
+
+
+def _decode_text(data: bytes, path: str) -> str:
+    """Text as exporters write it: a UTF-8 or UTF-16 byte-order mark is honoured, then UTF-8,
+    else Latin-1 (OBJ and PLY headers are ASCII; Mitsuba reads them as bytes, so comments in
+    any ASCII-compatible encoding do not matter). NUL bytes outside UTF-16 are refused."""
+    for bom, codec in _BOMS:
+        if data.startswith(bom):
+            try:
+                return data[len(bom):].decode(codec)
+            except UnicodeDecodeError as e:
+                raise ValueError(f"{path}: invalid {codec} text after its byte-order mark "
+                                 f"(byte {e.start + len(bom)})") from None
+    nul = data.find(b"\0")
+    if nul >= 0:
+        raise ValueError(f"{path}: not a text file (NUL byte at offset {nul}; UTF-16 without "
+                         "a byte-order mark, or a binary file?)")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError:
+        return data.decode("latin-1")
+
+
+def _mesh_source(path: str, ext: str) -> io.BytesIO:
+    """The file's bytes with the text parts re-encoded as plain UTF-8 (no byte-order mark),
+    which is what trimesh's readers expect."""
+    with open(path, "rb") as f:
+        data = f.read()
+    if ext == ".obj":  # any line ending: CR LF, LF or CR alone
+        text = _decode_text(data, path).replace("\r\n", "\n").replace("\r", "\n")
+        return io.BytesIO(text.encode("utf-8"))
+    head, sep, body = data.partition(b"end_header")  # PLY: a text header, then any body
+    if not sep:
+        raise ValueError(f"{path}: not a PLY file (no end_header)")
+    return io.BytesIO(_decode_text(head, path).encode("utf-8") + sep + body)
+
+
 def load_mesh(path: str | os.PathLike, to_world=None) -> TriangleMesh:
     """Load a triangle mesh from a `.obj` or `.ply` file (via trimesh), then apply `to_world`.
 
-    Polygons are triangulated; vertices are kept as stored (no merging or reordering).
+    Polygons are triangulated; vertices are kept as stored (no merging or reordering). Text
+    (OBJ files, PLY headers) may be UTF-8, UTF-16 with a byte-order mark, or in an 8-bit
+    encoding (read as Latin-1), with any line endings.
 
     **Raises:** `FileNotFoundError` if the file is missing, `ValueError` (naming the file) if it
-    has another extension, cannot be parsed or contains no triangles.
+    has another extension, cannot be decoded or parsed, or contains no triangles.
     """
     import trimesh
 
@@ -151,8 +192,10 @@ def load_mesh(path: str | os.PathLike, to_world=None) -> TriangleMesh:
         raise ValueError(f"{path}: unsupported mesh format {ext!r} (use .obj or .ply)")
     if not os.path.isfile(path):
         raise FileNotFoundError(f"mesh file not found: {path}")
+    source = _mesh_source(path, ext)
     try:
-        tm = trimesh.load(path, force="mesh", process=False)
+        tm = trimesh.load(source, file_type=ext[1:], force="mesh", process=False,
+                          resolver=trimesh.resolvers.FilePathResolver(path))
         mesh = TriangleMesh(np.asarray(tm.vertices), np.asarray(tm.faces))
     except Exception as e:  # trimesh raises many kinds of errors on malformed files
         raise ValueError(f"{path}: cannot read mesh ({type(e).__name__}: {e})") from e

@@ -77,8 +77,9 @@ def prepare(scene: Scene, config, dtype=jnp.float32) -> PreparedScene:
     """Build the tracer and kernel arrays for a `RenderConfig`; raises on anything the render
     could not honour."""
     if scene.point_lights:
-        raise ValueError(f"scene {scene.name!r}: point lights are not supported by the "
-                         "renderer (area lights only)")
+        where = scene.point_lights[0].source or f"scene {scene.name!r}"
+        raise ValueError(f"{where}: point lights are not supported by the renderer (area "
+                         "lights only)")
     if not scene.emitters:
         raise ValueError(f"scene {scene.name!r} has no lights (no shape with an emitter)")
     meshes = [s for s in scene.shapes if s.mesh is not None]

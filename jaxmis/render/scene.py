@@ -32,6 +32,7 @@ class AreaEmitter:
 class PointLight:
     position: tuple[float, float, float]
     intensity: tuple[float, float, float]
+    source: str = field(default="", compare=False)  # where it was defined ("file:line")
 
     def __post_init__(self):
         object.__setattr__(self, "intensity", _rgb(self.intensity, "point light intensity"))

@@ -468,7 +468,8 @@ def _point_light(obj: Plugin, parsed: ParsedFile) -> PointLight:
         pos = r.transform("to_world")[:3, 3]
     else:
         pos = r.point("position", (0.0, 0.0, 0.0))
-    light = PointLight(tuple(float(x) for x in pos), r.rgb("intensity", 1.0, illuminant=True))
+    light = PointLight(tuple(float(x) for x in pos), r.rgb("intensity", 1.0, illuminant=True),
+                       source=f"{obj.loc}: {obj.describe()}")
     r.done()
     return light
 

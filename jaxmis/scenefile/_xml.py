@@ -165,16 +165,31 @@ def _parse_version(s: str, loc: Loc) -> tuple[int, int, int]:
     return v
 
 
+#: A decimal number as Mitsuba writes them (no `_` separators, no hex, no inf/nan).
+_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?", re.ASCII)
+_INTEGER = re.compile(r"\s*[+-]?\d+\s*", re.ASCII)
+
+
 def _floats(s: str, loc: Loc, what: str, count: int | None = None) -> list[float]:
-    try:
-        vals = [float(t) for t in s.replace(",", " ").split()]
-    except ValueError:
-        raise fail(loc, f"{what}: could not parse numbers from {s!r}") from None
+    tokens = s.replace(",", " ").split()
+    if not tokens:
+        raise fail(loc, f"{what}: expected {count or 'one or more'} number"
+                        f"{'s' * (count != 1)}, got an empty value {s!r}")
+    for t in tokens:
+        if not _NUMBER.fullmatch(t):
+            raise fail(loc, f"{what}: could not parse number {t!r} in {s!r}")
+    vals = [float(t) for t in tokens]
     if count is not None and len(vals) != count:
         raise fail(loc, f"{what}: expected {count} number{'s' * (count > 1)}, got {s!r}")
     if not all(np.isfinite(vals)):
         raise fail(loc, f"{what}: non-finite value in {s!r}")
     return vals
+
+
+def _integer(s: str, loc: Loc, what: str) -> int:
+    if not _INTEGER.fullmatch(s):
+        raise fail(loc, f"{what}: could not parse integer {s!r}")
+    return int(s)
 
 
 class _Parser:
@@ -343,10 +358,7 @@ class _Parser:
             return _floats(attrs["value"], loc, what, count=1)[0]
         if tag == "integer":
             _check_attrs(el, attrs, loc, {"name", "value"}, ("name", "value"))
-            try:
-                return int(attrs["value"])
-            except ValueError:
-                raise fail(loc, f"{what}: could not parse integer {attrs['value']!r}") from None
+            return _integer(attrs["value"], loc, what)
         if tag == "boolean":
             _check_attrs(el, attrs, loc, {"name", "value"}, ("name", "value"))
             v = attrs["value"].strip().lower()
@@ -410,7 +422,7 @@ def _xyz(el, attrs, loc, what, default, extra_allowed, required=False) -> np.nda
                  ("x", "y", "z") if required else ())
     out = []
     for c in "xyz":
-        out.append(_floats(attrs[c], loc, what)[0] if c in attrs else default)
+        out.append(_floats(attrs[c], loc, f"{what} {c}", count=1)[0] if c in attrs else default)
     return np.array(out, dtype=np.float64)
 
 
@@ -435,9 +447,7 @@ def _transform_op(el: _El, attrs, loc: Loc) -> np.ndarray:
             if "angle" not in attrs:
                 raise fail(loc, "<rotate>: missing required attribute 'angle'")
             axis = _xyz(el, rest, loc, what, 0.0, set())
-            angle = _floats(attrs["angle"], loc, what)
-            if len(angle) != 1:
-                raise fail(loc, f"<rotate>: bad angle {attrs['angle']!r}")
+            angle = _floats(attrs["angle"], loc, f"{what} angle", count=1)
             n = np.linalg.norm(axis)
             if n == 0:
                 raise fail(loc, "<rotate>: rotation axis cannot be zero")
