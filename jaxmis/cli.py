@@ -13,13 +13,13 @@ import math
 import os
 import signal
 import sys
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
+from .checks import MAX_BETA, MAX_INT, MAX_SEED, Integer, Real, argtype
+
 COMMANDS = []
-MAX_INT = 2**31 - 1  # counts (passes, repetitions, ...) stay within int32 in jitted code
-MAX_SEED = 2**63 - 1  # `jax.random.key` takes a signed 64-bit seed
-MAX_BETA = 1000.0  # larger power-heuristic exponents are the maximum heuristic in floating point
 
 
 class Interrupted(KeyboardInterrupt):
@@ -39,38 +39,12 @@ class _Parser(argparse.ArgumentParser):
 
 def integer(low: int, high: int = MAX_INT):
     """An argparse type: an integer in [low, high]."""
-
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            value = None
-        if value is None or not low <= value <= high:
-            raise argparse.ArgumentTypeError(f"expected an integer in [{low}, {high}], "
-                                             f"got {text!r}")
-        return value
-
-    return parse
+    return argtype(Integer(low, high))
 
 
 def real(low: float, high: float = math.inf, *, low_open: bool = False):
     """An argparse type: a finite number in [low, high] (`low_open`: in (low, high])."""
-    if high == math.inf:
-        expected = f"a finite number {'>' if low_open else '>='} {low:g}"
-    else:
-        expected = f"a number in {'(' if low_open else '['}{low:g}, {high:g}]"
-
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            value = math.nan
-        if not (math.isfinite(value) and (low < value if low_open else low <= value)
-                and value <= high):
-            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
-        return value
-
-    return parse
+    return argtype(Real(low, high, low_open))
 
 
 def output_file(text: str) -> Path:
@@ -213,6 +187,19 @@ def _interruptible():
             signal.signal(s, h)
 
 
+@contextlib.contextmanager
+def _one_line_warnings(prog: str):
+    """Warnings print as `PROG: warning: MESSAGE`, without the source line that Python's
+    default format adds (the message names the file and line that it is about)."""
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        print(f"{prog}: warning: {message}", file=file or sys.stderr)
+
+    with warnings.catch_warnings():
+        warnings.showwarning = show
+        yield
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run `jaxmis` with `argv` (default `sys.argv[1:]`); returns the exit status."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -222,7 +209,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(exit_.code or 0)
     args.argv = argv
     try:
-        with _interruptible():
+        with _interruptible(), _one_line_warnings(f"jaxmis {args.command}"):
             return args.run(args)
     except KeyboardInterrupt as error:
         signum = error.signum if isinstance(error, Interrupted) else signal.SIGINT

@@ -7,11 +7,14 @@ leaves the previous result in place.
 
 import contextlib
 import datetime
+import functools
+import hashlib
 import importlib.metadata
 import json
 import os
 import platform
 import signal
+import subprocess
 import sys
 import tempfile
 from collections.abc import Iterator, Sequence
@@ -128,7 +131,8 @@ def run_metadata(
     config: dict | None = None,
     packages: Sequence[str] = DEFAULT_PACKAGES,
 ) -> dict:
-    """What is needed to reproduce a result: command line, seed, configuration, versions, time.
+    """What is needed to reproduce a result: command line, seed, configuration, versions,
+    the code's version (`code_version`), time.
 
     **Arguments:**
     - `command`: the command line (default `sys.argv`).
@@ -136,8 +140,9 @@ def run_metadata(
     - `config`: every other setting that affects the result.
     - `packages`: distributions whose installed versions are recorded (missing ones as None).
 
-    **Returns:** `{"command", "seed", "config", "versions", "timestamp"}`, JSON-serializable;
-    `versions` also holds `python` and `platform`, `timestamp` is UTC ISO 8601.
+    **Returns:** `{"command", "seed", "config", "versions", "code", "timestamp"}`,
+    JSON-serializable; `versions` also holds `python` and `platform`, `timestamp` is UTC
+    ISO 8601.
     """
     versions = {"python": platform.python_version(), "platform": platform.platform()}
     for name in packages:
@@ -150,5 +155,40 @@ def run_metadata(
         "seed": seed,
         "config": dict(config or {}),
         "versions": versions,
+        "code": code_version(),
         "timestamp": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
     }
+
+
+@functools.cache
+def code_version() -> dict:
+    """The running jaxmis: `{"version", "git_commit", "git_dirty"}`, the package version and,
+    when it runs from a git checkout, the commit and whether tracked files differ from it
+    (None where git or the checkout is missing)."""
+    try:
+        version = importlib.metadata.version("jaxmis")
+    except importlib.metadata.PackageNotFoundError:
+        version = None
+    root = Path(__file__).resolve().parent.parent
+
+    def git(*args):
+        try:
+            done = subprocess.run(["git", "-C", str(root), *args], capture_output=True,
+                                  text=True, timeout=10, check=True)
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return done.stdout.strip()
+
+    commit = git("rev-parse", "HEAD") if (root / ".git").exists() else None
+    status = git("status", "--porcelain", "--untracked-files=no") if commit else None
+    return {"version": version, "git_commit": commit,
+            "git_dirty": None if status is None else bool(status)}
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    """The SHA-256 of a file's bytes (hex)."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as file:
+        for block in iter(lambda: file.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()

@@ -137,7 +137,7 @@ def test_no_visibility_unbiased(strategy):
 
 
 def test_options_checked_recorded_and_on_the_command_line(tmp_path):
-    with pytest.raises(ValueError, match="visibility must be True or False"):
+    with pytest.raises(ValueError, match="visibility: expected True or False, got 1"):
         render(FREE, _config(visibility=1), progress=False)
     stats = rendered("free", intersect="kernel").stats["config"]
     assert stats["camera_jitter"] is True and stats["visibility"] is True

@@ -173,12 +173,12 @@ def no_work(monkeypatch):
 
 
 BAD = [
-    (dict(selection_training=0), r"selection_training must be a positive integer, got 0"),
-    (dict(selection_training=2.5), r"selection_training must be a positive integer"),
-    (dict(selection_tile=0), r"selection_tile must be a positive integer"),
-    (dict(selection_floor=0.0), r"selection_floor must be in \(0, 1\], got 0.0"),
-    (dict(selection_floor=1.5), r"selection_floor must be in \(0, 1\]"),
-    (dict(selection_floor=math.nan), r"selection_floor must be in \(0, 1\]"),
+    (dict(selection_training=0), r"selection_training: expected an integer in \[1, \d+\], got 0"),
+    (dict(selection_training=2.5), r"selection_training: expected an integer in .*, got 2.5"),
+    (dict(selection_tile=0), r"selection_tile: expected an integer in \[1, "),
+    (dict(selection_floor=0.0), r"selection_floor: expected a number in \(0, 1\], got 0.0"),
+    (dict(selection_floor=1.5), r"selection_floor: expected a number in \(0, 1\]"),
+    (dict(selection_floor=math.nan), r"selection_floor: expected a number in \(0, 1\], got nan"),
     (dict(techniques=("bsdf",)), r"'trained' needs a light technique"),
 ]
 

@@ -470,11 +470,12 @@ BAD_INPUT = [
     ("rects", dict(techniques=("bsdf", "magic")), r"unknown \['magic'\]"),
     ("rects", dict(techniques=()), r"techniques"),
     ("rects", dict(techniques=("bsdf", "bsdf")), r"at most once"),
-    ("rects", dict(light_selection="best"), r"light selection 'best'"),
+    ("rects", dict(light_selection="best"), r"light_selection: expected one of .*, got 'best'"),
     ("sphere", dict(techniques=("bsdf", "parallel")), r"'parallel' does not apply to sphere"),
-    ("rects", dict(spp=0), r"spp must be positive"),
-    ("rects", dict(spp=-4), r"spp must be positive"),
-    ("rects", dict(resolution=(10**6, 10**6)), r"resolution: .* GiB"),
+    ("rects", dict(spp=0), r"spp: expected an integer in \[1, "),
+    ("rects", dict(spp=-4), r"spp: expected an integer in \[1, "),
+    ("rects", dict(resolution=(60000, 60000)), r"resolution: .* GiB"),
+    ("rects", dict(resolution=(10**6, 10**6)), r"resolution: expected \(width, height\)"),
     ("dark", dict(), r"no lights"),
     ("rects", dict(strategy="single", techniques=("bsdf", "spherical")),
      r"'single' takes exactly one technique"),
@@ -486,7 +487,8 @@ BAD_INPUT = [
 
 @pytest.mark.parametrize("scene, kw, match", BAD_INPUT, ids=[
     "strategy", "technique", "no-technique", "duplicate", "selection", "parallel-sphere",
-    "spp0", "spp-neg", "resolution", "no-lights", "single-two", "fan-batch", "trained-spp",
+    "spp0", "spp-neg", "resolution", "resolution-side", "no-lights", "single-two", "fan-batch",
+    "trained-spp",
     "spp-and-budget"])
 def test_bad_input_rejected_before_work(no_work, scene, kw, match):
     s = NO_LIGHTS if scene == "dark" else SCENES[scene]

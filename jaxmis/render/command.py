@@ -5,11 +5,12 @@ import sys
 from pathlib import Path
 
 from .. import io
-from ..cli import MAX_BETA, MAX_SEED, integer, output_file, real
+from ..checks import argtype
+from ..cli import output_file, real
 from ..estimators import STRATEGIES, make_strategy, strategy_options
-from .integrator import LIGHT_SELECTIONS, TECHNIQUES
+from .integrator import TECHNIQUES
 from .output import check_output_path, write_render
-from .render import RenderConfig, render
+from .render import CONFIG_CHECKS, STRATEGY_CHECKS, RenderConfig, render
 from .scene import Scene
 
 
@@ -25,21 +26,6 @@ def load_any_scene(name: str) -> Scene:
         return load_scene(name)
     raise ValueError(f"scene {name!r}: not a built-in scene ({', '.join(BUILTIN_SCENES)}) "
                      "and not a .xml scene file")
-
-
-MAX_SIDE = 65536  # pixels per side of the image
-MAX_RIDGE = 1e30  # the renderer's float32 would overflow on larger ridge weights
-
-
-def _resolution(text: str) -> tuple[int, int]:
-    try:
-        width, height = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected WxH, e.g. 256x256, got {text!r}") from None
-    if not (1 <= width <= MAX_SIDE and 1 <= height <= MAX_SIDE):
-        raise argparse.ArgumentTypeError(f"expected WxH with sides in [1, {MAX_SIDE}], "
-                                         f"got {text!r}")
-    return width, height
 
 
 def _output(text: str) -> Path:
@@ -73,46 +59,54 @@ def add_render_parser(subparsers) -> None:
     p = subparsers.add_parser("render", help="render a scene with an MIS strategy",
                               description="Direct illumination with selectable techniques "
                               "and MIS strategies, per-pixel optimal MIS included.")
-    p.add_argument("scene", help="built-in scene name (veach, tilted, many-lights, boards, "
-                   "room) or .xml file")
+    from .builtin import BUILTIN_SCENES
+
+    p.add_argument("scene", help=f"built-in scene name ({', '.join(BUILTIN_SCENES)}) or .xml "
+                   "file")
     p.add_argument("--strategy", default="power", choices=STRATEGIES)
     p.add_argument("--techniques", type=_techniques, default=("bsdf", "spherical"),
                    help=f"comma-separated, of {', '.join(TECHNIQUES)} (default bsdf,spherical)")
-    p.add_argument("--light-selection", default="uniform", choices=LIGHT_SELECTIONS)
+    p.add_argument("--light-selection", default="uniform",
+                   choices=CONFIG_CHECKS["light_selection"].values)
     # trained-selection options (None: RenderConfig's default)
-    p.add_argument("--selection-training", type=integer(1),
+    p.add_argument("--selection-training", type=argtype(CONFIG_CHECKS["selection_training"]),
                    help="trained selection: training passes, discarded (default 8)")
-    p.add_argument("--selection-tile", type=integer(1),
+    p.add_argument("--selection-tile", type=argtype(CONFIG_CHECKS["selection_tile"]),
                    help="trained selection: side in pixels of the tiles sharing a pmf "
                    "(default 8; 1: per pixel)")
-    p.add_argument("--selection-floor", type=real(0, 1, low_open=True),
+    p.add_argument("--selection-floor", type=argtype(CONFIG_CHECKS["selection_floor"]),
                    help="trained selection: weight of the uniform pmf (default 0.1)")
     budget = p.add_mutually_exclusive_group()
-    budget.add_argument("--spp", type=integer(1), help="passes (samples per pixel; default: "
-                        "scene's)")
-    budget.add_argument("--time", type=real(0, low_open=True), dest="time_budget",
-                        help="render for this many wall-clock seconds instead")
-    p.add_argument("--seed", type=integer(0, MAX_SEED), default=0)
-    p.add_argument("--resolution", type=_resolution, help="WxH (default: the scene's film)")
+    budget.add_argument("--spp", type=argtype(CONFIG_CHECKS["spp"]),
+                        help="passes (samples per pixel; default: the scene's)")
+    budget.add_argument("--time", type=argtype(CONFIG_CHECKS["time_budget"]), dest="time_budget",
+                        help="render for this many wall-clock seconds instead (kernel "
+                        "compilation, on a discarded pass first, is not counted; the sidecar "
+                        "gives it as compile_seconds)")
+    p.add_argument("--seed", type=argtype(CONFIG_CHECKS["seed"]), default=0)
+    p.add_argument("--resolution", type=argtype(CONFIG_CHECKS["resolution"]),
+                   help="WxH (default: the scene's film)")
     # strategy options (None: the strategy's default); each applies to the strategies that
     # have the field named by `dest`
-    p.add_argument("--beta", type=real(0, MAX_BETA, low_open=True),
+    p.add_argument("--beta", type=argtype(STRATEGY_CHECKS["beta"]),
                    help="power exponent (power; optimal with --ab-heuristic power); default 2")
-    p.add_argument("--cutoff", type=real(0, 1, low_open=True),
+    p.add_argument("--cutoff", type=argtype(STRATEGY_CHECKS["cutoff"]),
                    help="cutoff-heuristic threshold (default 0.1)")
-    p.add_argument("--ab-heuristic", dest="ab", choices=("balance", "power"),
+    p.add_argument("--ab-heuristic", dest="ab", choices=STRATEGY_CHECKS["ab"].values,
                    help="optimal: weights estimating A and b (default balance)")
-    p.add_argument("--update", type=integer(1),
+    p.add_argument("--update", type=argtype(STRATEGY_CHECKS["update"]),
                    help="optimal-progressive update step U (default 1)")
-    p.add_argument("--train-spp", type=integer(1), dest="train",
+    p.add_argument("--train-spp", type=argtype(STRATEGY_CHECKS["train"]), dest="train",
                    help="optimal-trained: training passes, part of --spp (default 4)")
-    p.add_argument("--fan-batch", type=integer(1), dest="batch",
+    p.add_argument("--fan-batch", type=argtype(STRATEGY_CHECKS["batch"]), dest="batch",
                    help="fan: passes per ridge batch (default 4)")
-    p.add_argument("--ridge", type=real(0, MAX_RIDGE), help="fan: ridge weight lambda (default 1)")
+    p.add_argument("--ridge", type=argtype(STRATEGY_CHECKS["ridge"]),
+                   help="fan: ridge weight lambda (default 1)")
     p.add_argument("--layers", action="store_true",
                    help="also write per-pixel alpha, weights, variance estimates and "
                    "non-finite sample counts")
-    p.add_argument("--max-nonfinite", type=real(0, 1), default=1e-3,
+    p.add_argument("--max-nonfinite", type=argtype(CONFIG_CHECKS["max_nonfinite"]),
+                   default=1e-3,
                    help="fail (status 2, no output) when more than this fraction of the samples "
                    "is non-finite (default 1e-3); the message names their materials and lights")
     diag = p.add_argument_group("diagnostics", "change the integrand, to decompose variance")

@@ -19,7 +19,8 @@ import numpy as np
 from tqdm import tqdm
 
 from .. import io
-from ..estimators import Power, Single, Strategy, make_strategy
+from ..checks import MAX_BETA, MAX_SEED, Choice, Flag, Integer, Optional, Real, Resolution, field
+from ..estimators import STRATEGIES, Power, Single, Strategy, make_strategy
 from ..solve import SolveStatus
 from .checkpoint import (
     Layout,
@@ -30,8 +31,9 @@ from .checkpoint import (
     zero_tile,
 )
 from .gradient import fixed_intersection_estimate
+from .integrator import LIGHT_SELECTIONS
 from .passes import Pipeline, trace_pass
-from .prepare import PreparedScene, prepare
+from .prepare import INTERSECT, PreparedScene, prepare
 from .scene import Scene
 from .selection import check_trainable, train_selection
 
@@ -39,6 +41,40 @@ __all__ = ["PreparedScene", "RenderConfig", "RenderResult", "fixed_intersection_
            "prepare", "render", "trace_pass"]
 
 MEMORY_FRACTION = 0.5  # of physical memory that buffers may take
+MAX_SIDE = 65536  # pixels per side of the image
+MAX_RIDGE = 1e30  # the renderer's float32 would overflow on larger ridge weights
+
+#: The check of every `RenderConfig` field but `strategy` and `techniques`; the command line
+#: parses its options with the same checks (`jaxmis.checks.argtype`), so both accept the same
+#: values and refuse the others with the same message.
+CONFIG_CHECKS = {
+    "light_selection": Choice(LIGHT_SELECTIONS),
+    "spp": Optional(Integer(1)),
+    "time_budget": Optional(Real(0, low_open=True)),
+    "seed": Integer(0, MAX_SEED),
+    "resolution": Optional(Resolution(MAX_SIDE)),
+    "tile_pixels": Integer(1),
+    "layers": Flag(),
+    "threads": Optional(Integer(1)),
+    "devices": Integer(1),
+    "intersect": Choice(INTERSECT),
+    "max_nonfinite": Real(0, 1),
+    "camera_jitter": Flag(),
+    "visibility": Flag(),
+    "selection_training": Integer(1),
+    "selection_tile": Integer(1),
+    "selection_floor": Real(0, 1, low_open=True),
+}
+#: The renderer's limits on the built-in strategies' parameters (the command line's options).
+STRATEGY_CHECKS = {
+    "beta": Real(0, MAX_BETA, low_open=True),
+    "cutoff": Real(0, 1, low_open=True),
+    "ab": Choice(("balance", "power")),
+    "update": Integer(1),
+    "train": Integer(1),
+    "batch": Integer(1),
+    "ridge": Real(0, MAX_RIDGE),
+}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -87,8 +123,42 @@ class RenderConfig:
     selection_floor: float = 0.1  # weight of the uniform pmf in a trained pmf, in (0, 1]
 
     def __post_init__(self):
-        if isinstance(self.strategy, str):
-            object.__setattr__(self, "strategy", make_strategy(self.strategy))
+        for name, value in check_config(self).items():
+            object.__setattr__(self, name, value)
+
+
+def check_config(config: RenderConfig) -> dict:
+    """Every field of `config` checked (raises `ValueError` naming the field and what it
+    expected), normalized: a strategy name becomes the strategy, a technique string is split
+    on commas, numbers become Python `int`/`float`, a resolution a tuple. (Technique names are
+    checked with the scene's lights, by `TechniqueSet.build`.)"""
+    values = {name: field(name, getattr(config, name), check)
+              for name, check in CONFIG_CHECKS.items()}
+    strategy = config.strategy
+    if isinstance(strategy, str):
+        strategy = make_strategy(strategy)
+    if not isinstance(strategy, Strategy):
+        raise ValueError(f"strategy: expected a jaxmis.estimators.Strategy or one of "
+                         f"{', '.join(STRATEGIES)}, got {strategy!r}")
+    if type(strategy) in STRATEGIES.values():
+        for name in dataclasses.asdict(strategy).keys() & STRATEGY_CHECKS.keys():
+            field(f"strategy {strategy.name!r}: {name}", getattr(strategy, name),
+                  STRATEGY_CHECKS[name])
+    techniques = config.techniques
+    if isinstance(techniques, str):
+        techniques = techniques.split(",")
+    try:
+        techniques = tuple(t.strip() if isinstance(t, str) else t for t in techniques)
+    except TypeError:
+        techniques = None
+    if not techniques or not all(isinstance(t, str) and t for t in techniques):
+        raise ValueError(f"techniques: expected technique names (a tuple, or a comma-separated "
+                         f"string), got {config.techniques!r}")
+    if values["spp"] is not None and values["time_budget"] is not None:
+        raise ValueError("give spp or time_budget, not both")
+    if values["spp"] is not None:
+        strategy.check(values["spp"])
+    return values | {"strategy": strategy, "techniques": techniques}
 
 
 class RenderResult(NamedTuple):
@@ -127,17 +197,6 @@ def check_strategy(strategy: Strategy, technique_names) -> None:
                          f"{sorted(set(technique_names))}")
 
 
-def check_selection_options(config: RenderConfig) -> None:
-    """Raise unless the trained-selection options are valid."""
-    n, tile, floor = config.selection_training, config.selection_tile, config.selection_floor
-    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-        raise ValueError(f"selection_training must be a positive integer, got {n!r}")
-    if isinstance(tile, bool) or not isinstance(tile, int) or tile < 1:
-        raise ValueError(f"selection_tile must be a positive integer, got {tile!r}")
-    if not 0 < floor <= 1:
-        raise ValueError(f"selection_floor must be in (0, 1], got {floor!r}")
-
-
 def _status_counts(status: np.ndarray) -> dict:
     return {s.name: int(np.sum(status == s)) for s in SolveStatus}
 
@@ -162,16 +221,6 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
     continues that render (same scene, configuration and seed; spp the new total): the
     image equals an uninterrupted render's.
     """
-    if config.spp is not None and config.time_budget is not None:
-        raise ValueError("give spp or time_budget, not both")
-    if config.time_budget is not None and not config.time_budget > 0:
-        raise ValueError(f"time budget must be positive, got {config.time_budget}")
-    if not 0 <= config.max_nonfinite <= 1:
-        raise ValueError(f"max_nonfinite must be in [0, 1], got {config.max_nonfinite}")
-    for name in ("camera_jitter", "visibility"):
-        if not isinstance(getattr(config, name), bool):
-            raise ValueError(f"{name} must be True or False, got {getattr(config, name)!r}")
-    check_selection_options(config)
     spp = config.spp if config.spp is not None else scene.sensor.spp
     strategy = config.strategy
     check_strategy(strategy, config.techniques)
@@ -330,6 +379,8 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
         "light_selection": config.light_selection, "spp": passes, "seed": config.seed,
         "resolution": [cam.width, cam.height], "wall_seconds": wall,
         "samples_per_second": (passes - start_passes) * pixels_total / wall,
+        # wall_seconds and the time budget leave out compile_seconds: every kernel is compiled
+        # on a discarded pass before the clock starts
         "phase_seconds": {**pipeline.timing, **timing}, "compile_seconds": compile_seconds,
         "intersection": "kernel" if prepared.in_kernel else "embree",
         "passes_per_call": pipeline.passes_per_call,
@@ -337,6 +388,12 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
         # work items that ran whole because a camera ray outside their prefix hit
         "shaded_share": pipeline.shaded_share, "whole_items": pipeline.whole_items,
         "nonfinite_samples": bad, "nonfinite_sources": sources,
+        # what was rendered: the kernel arrays' digest (geometry, meshes, materials, lights,
+        # camera; whatever files they came from) and the scene file's own
+        "scene_digest": key["scene_digest"],
+        "scene_file_sha256": (io.file_sha256(scene.source)
+                              if scene.source and os.path.isfile(scene.source) else None),
+        "code": io.code_version(),
         "config": dataclasses.asdict(config) | {"strategy": {
             "name": strategy.name, **dataclasses.asdict(strategy)}},
     }
