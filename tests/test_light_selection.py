@@ -197,7 +197,7 @@ def test_too_many_lights_rejected(no_work, monkeypatch):
 
 
 def test_cli_selection_options(tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(command, "load_any_scene", lambda name: dark_scene())
+    monkeypatch.setattr(command, "load_any_scene", lambda name, params=None: dark_scene())
     out = tmp_path / "out.npy"
     common = ["render", "dark", "--spp", "2", "--quiet", "--out", str(out)]
     assert main(common + ["--selection-floor", "0.2"]) == 2

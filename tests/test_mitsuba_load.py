@@ -1,6 +1,7 @@
 """Mitsuba scene files: the XML layer, load_scene against Mitsuba itself, bad input, save_scene."""
 
 import math
+import os
 import pathlib
 import textwrap
 
@@ -30,6 +31,7 @@ SCENE_FILES = ["veach_v05.xml", "box_v3.xml"]
 
 def write(tmp_path, text, name="scene.xml"):
     p = tmp_path / name
+    p.parent.mkdir(parents=True, exist_ok=True)
     p.write_text(textwrap.dedent(text).lstrip())
     return p
 
@@ -662,3 +664,114 @@ def test_undecodable_mesh_refused_naming_the_file(tmp_path):
             <boolean name="face_normals" value="true"/></shape>"""))
     with pytest.raises(SceneFileError, match=f"{s}:{line_of(s, 'filename')}: .*m.obj"):
         load_scene(s)
+
+
+# ---------------------------------------------------------------------------------------
+# The file resolver, forward references and parameters (issue 23)
+# ---------------------------------------------------------------------------------------
+
+LAYERED = pathlib.Path(__file__).parent / "layouts" / "layered" / "main.xml"
+
+
+def test_layered_scene_matches_mitsuba():
+    """Fragments in include/, meshes named relative to the main file (decoys next to the
+    includes), a <path> folder searched first, an emitter referenced before it is declared:
+    the meshes and everything else Mitsuba 3 reads."""
+    scene = load_scene(LAYERED)
+    panel, block = (next(s for s in scene.shapes if s.name == n) for n in ("panel", "block"))
+    assert panel.mesh.vertices.min() == pytest.approx(-1.2)  # not include/meshes/panel.obj
+    assert block.mesh.vertices.max() == pytest.approx(0.8)  # library/, not ./block.obj
+    light = next(s for s in scene.shapes if s.name == "light")
+    assert light.emitter == AreaEmitter((9.0, 8.0, 6.0)) and light.material == B.diffuse(0.0)
+    assert (scene.sensor.width, scene.sensor.spp) == (24, 16)
+    compare_with_mitsuba(LAYERED, scene)
+
+
+def _tri(path, z):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(f"v 0 0 {z}\nv 1 0 {z}\nv 0 1 {z}\nf 1 2 3\n")
+
+
+def _obj_shape(filename):
+    return (f'<shape type="obj"><string name="filename" value="{filename}"/>'
+            '<boolean name="face_normals" value="true"/></shape>')
+
+
+def test_resolver_order(tmp_path, monkeypatch):
+    """Mitsuba 3.9.1's order, measured: the main file's <path> folders, the latest first,
+    then the main file's folder, then the working directory; never the included file's."""
+    for folder, z in (("a", 1), ("b", 2), (".", 3), ("sub", 4)):
+        _tri(tmp_path / folder / "m.obj", z)
+    _tri(tmp_path / "sub" / "only_sub.obj", 5)
+    _tri(tmp_path / "cwd" / "only_cwd.obj", 6)
+    write(tmp_path, f'<scene version="3.0.0">{_obj_shape("m.obj")}</scene>', "sub/inc.xml")
+    monkeypatch.chdir(tmp_path / "cwd")
+
+    def first_z(body):
+        p = write(tmp_path, scene_xml(body))
+        return [s.mesh.vertices[0, 2] for s in load_scene(p).shapes]
+
+    assert first_z('<path value="a"/><path value="b"/>' + _obj_shape("m.obj")) == [2]
+    assert first_z('<path value="b"/><path value="a"/>' + _obj_shape("m.obj")) == [1]
+    assert first_z(_obj_shape("m.obj") + '<path value="a"/>') == [1]  # meshes: at the end
+    assert first_z('<include filename="sub/inc.xml"/>') == [3]
+    assert first_z(_obj_shape("only_cwd.obj")) == [6]
+    p = write(tmp_path, scene_xml('<path value="b"/>' + _obj_shape("sub/../nope.obj")))
+    msg = _raises(p, "nope", "nope.obj", "not found")
+    for folder in (tmp_path / "b", tmp_path, tmp_path / "cwd"):
+        assert os.path.join(folder, "sub/../nope.obj") in msg, msg
+    p = write(tmp_path, scene_xml('<include filename="sub/only_sub.xml"/>'))
+    msg = _raises(p, "only_sub", "<include>", "not found", str(tmp_path / "cwd"))
+    p = write(tmp_path, scene_xml('<include filename="sub/inc.xml"/>' +
+                                  _obj_shape("only_sub.obj")))
+    _raises(p, "only_sub", "only_sub.obj", "not found")  # not next to the including file
+    p = write(tmp_path, scene_xml('<path value="nowhere"/><shape type="cube"/>'))
+    _raises(p, "nowhere", "<path>", "folder 'nowhere' not found", str(tmp_path / "nowhere"))
+
+
+def test_path_in_an_included_file_is_ignored_as_in_mitsuba(tmp_path):
+    _tri(tmp_path / "sub" / "p" / "deep.obj", 7)
+    write(tmp_path, '<scene version="3.0.0"><path value="sub/p"/></scene>', "sub/inc.xml")
+    p = write(tmp_path, scene_xml('<include filename="sub/inc.xml"/>' + _obj_shape("deep.obj")))
+    with pytest.warns(SceneFileWarning, match=r"inc.xml:1: <path> in an included file is "
+                                              "ignored"):
+        with pytest.raises(SceneFileError, match="mesh file 'deep.obj' not found"):
+            load_scene(p)
+
+
+def test_include_found_through_path(tmp_path):
+    write(tmp_path, '<scene version="3.0.0"><shape type="cube" id="c"/></scene>',
+          "lib/parts.xml")
+    p = write(tmp_path, scene_xml('<path value="lib"/><include filename="parts.xml"/>'))
+    assert [s.name for s in load_scene(p).shapes] == ["c"]
+
+
+def test_forward_referenced_area_emitter(tmp_path):
+    write(tmp_path, '<scene version="3.0.0"><shape type="rectangle" id="lamp">'
+                    '<ref id="glow"/></shape></scene>', "inc.xml")
+    p = write(tmp_path, scene_xml("""
+        <include filename="inc.xml"/>
+        <emitter type="area" id="glow"><rgb name="radiance" value="3"/></emitter>"""))
+    (lamp,) = load_scene(p).shapes
+    assert lamp.emitter == AreaEmitter((3.0, 3.0, 3.0)) and lamp.material == B.diffuse(0.0)
+    p = write(tmp_path, scene_xml("""
+        <shape type="cube"/>
+        <emitter type="area" id="unused"><rgb name="radiance" value="3"/></emitter>"""))
+    _raises(p, "unused", "area emitter", "referenced")
+
+
+def test_scene_parameters_from_the_caller(tmp_path, capsys):
+    from jaxmis.cli import main
+    from jaxmis.render.command import load_any_scene
+
+    scene = load_any_scene(str(LAYERED), {"res": "10", "spp": "3"})
+    assert (scene.sensor.width, scene.sensor.spp) == (10, 3)
+    out = str(tmp_path / "y.npy")
+    assert main(["render", str(LAYERED), "-D", "res=ten", "--out", out]) == 2
+    err = capsys.readouterr().err.strip()
+    camera = LAYERED.parent / "include" / "camera.xml"
+    assert "\n" not in err and f"{camera}:{line_of(camera, 'width')}:" in err, err
+    assert main(["render", "veach", "-D", "res=10", "--out", out]) == 2
+    assert "-D" in capsys.readouterr().err
+    assert main(["render", str(LAYERED), "-D", "res", "--out", out]) == 2
+    assert "NAME=VALUE" in capsys.readouterr().err

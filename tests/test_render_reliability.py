@@ -158,7 +158,7 @@ def test_nan_light_counted_per_pixel_and_named():
 
 
 def test_nan_render_exits_2_without_output(tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(command, "load_any_scene", lambda name: nan_light_scene())
+    monkeypatch.setattr(command, "load_any_scene", lambda name, params=None: nan_light_scene())
     out = tmp_path / "out.exr"
     status = main(["render", "nan", "--strategy", "balance", "--spp", "4", "--quiet",
                    "--out", str(out)])
@@ -229,7 +229,7 @@ def test_interrupt_writes_checkpoint(tmp_path, monkeypatch, straight):
 
 
 def test_cli_checkpoint_and_resume(tmp_path, monkeypatch, straight):
-    monkeypatch.setattr(command, "load_any_scene", lambda name: H.sphere_scene())
+    monkeypatch.setattr(command, "load_any_scene", lambda name, params=None: H.sphere_scene())
     ck, out = tmp_path / "ck.npz", tmp_path / "out.npy"
     common = ["render", "sphere", "--strategy", "optimal", "--seed", "3", "--quiet"]
     assert main(common + ["--spp", "4", "--checkpoint", str(ck), "--out", str(out)]) == 0

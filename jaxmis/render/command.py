@@ -14,16 +14,20 @@ from .render import CONFIG_CHECKS, STRATEGY_CHECKS, RenderConfig, render
 from .scene import Scene
 
 
-def load_any_scene(name: str) -> Scene:
-    """A built-in scene by name, or a Mitsuba-format scene file (`.xml`)."""
+def load_any_scene(name: str, params: dict[str, str] | None = None) -> Scene:
+    """A built-in scene by name, or a Mitsuba-format scene file (`.xml`) with `params` for its
+    `$name` parameters (like `mitsuba -D name=value`)."""
     from .builtin import BUILTIN_SCENES, builtin_scene
 
     if name in BUILTIN_SCENES:
+        if params:
+            raise ValueError(f"-D: scene parameters apply to scene files, not to the built-in "
+                             f"scene {name!r}")
         return builtin_scene(name)
     if name.lower().endswith(".xml"):
         from ..mitsuba import load_scene
 
-        return load_scene(name)
+        return load_scene(name, overrides=params)
     raise ValueError(f"scene {name!r}: not a built-in scene ({', '.join(BUILTIN_SCENES)}) "
                      "and not a .xml scene file")
 
@@ -33,6 +37,13 @@ def _output(text: str) -> Path:
         return check_output_path(output_file(text))
     except ValueError as error:
         raise argparse.ArgumentTypeError(str(error)) from None
+
+
+def _scene_param(text: str) -> tuple[str, str]:
+    name, eq, value = text.partition("=")
+    if not eq or not name.strip():
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
+    return name.strip(), value
 
 
 def _techniques(text: str) -> tuple[str, ...]:
@@ -63,6 +74,9 @@ def add_render_parser(subparsers) -> None:
 
     p.add_argument("scene", help=f"built-in scene name ({', '.join(BUILTIN_SCENES)}) or .xml "
                    "file")
+    p.add_argument("-D", dest="scene_params", type=_scene_param, action="append", default=[],
+                   metavar="NAME=VALUE", help="a value for the scene file's $NAME parameter "
+                   "(overrides its <default>; like mitsuba -D); repeatable")
     p.add_argument("--strategy", default="power", choices=STRATEGIES)
     p.add_argument("--techniques", type=_techniques, default=("bsdf", "spherical"),
                    help=f"comma-separated, of {', '.join(TECHNIQUES)} (default bsdf,spherical)")
@@ -152,10 +166,11 @@ def _render(args) -> int:
         seed=args.seed, resolution=args.resolution, layers=args.layers,
         max_nonfinite=args.max_nonfinite, camera_jitter=args.camera_jitter,
         visibility=args.visibility, **selection)
-    scene = load_any_scene(args.scene)
+    scene = load_any_scene(args.scene, dict(args.scene_params))
     result = render(scene, config, progress=not args.quiet, checkpoint=args.checkpoint,
                     checkpoint_seconds=args.checkpoint_every, resume=args.resume)
-    meta = io.run_metadata(seed=args.seed, config={"scene": args.scene, **result.stats["config"]})
+    scene_config = {"scene": args.scene, "scene_params": dict(args.scene_params)}
+    meta = io.run_metadata(seed=args.seed, config={**scene_config, **result.stats["config"]})
     write_render(result, args.out, {"run": meta})
     s = result.stats
     print(f"{args.out}: {s['spp']} spp in {s['wall_seconds']:.2f} s, "

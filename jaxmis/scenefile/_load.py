@@ -13,7 +13,8 @@ reconstructs with a box. Any sampler type: `sample_count` (default 4) becomes `S
 
 **Shapes.** `rectangle` (`Shape.rectangle=True`), `cube`, `disk` (a 64-segment fan), `sphere`
 (`center`, `radius`, `to_world` of rotation, uniform scale and translation), `obj`/`ply`
-(`filename` relative to the scene file; without `face_normals=true` a warning, since Mitsuba
+(`filename` found by Mitsuba's resolver, see `load_scene`; without `face_normals=true` a
+warning, since Mitsuba
 would shade with smooth vertex normals), `flip_normals` (not on spheres). Without a BSDF:
 Mitsuba's default, diffuse 0.5, or black on area lights.
 
@@ -31,7 +32,8 @@ Mitsuba's default, diffuse 0.5, or black on area lights.
   through another). Elsewhere, and `dielectric`/`thindielectric`/`roughdielectric`: errors (no
   transmission in the renderer). Any other BSDF, and textures as parameters: errors.
 
-**Emitters.** `area` inside a shape (`radiance`), `point` (`position` or `to_world`,
+**Emitters.** `area` inside a shape, or declared anywhere with an id that shapes reference
+(`radiance`), `point` (`position` or `to_world`,
 `intensity`). A uniform `<spectrum value="v">` as an emitter's colour is an equal-energy
 spectrum, `v * UNIFORM_SPECTRUM_RGB`, as in Mitsuba's RGB variants. `constant`, `envmap` and
 the rest: errors.
@@ -52,7 +54,18 @@ from ..geometry import transform as T
 from ..render import bsdf as B
 from ..render.scene import AreaEmitter, PointLight, Scene, Sensor, Shape
 from ._tables import CONDUCTORS, IORS
-from ._xml import Loc, ParsedFile, Plugin, Prop, SceneFileError, fail, parse_file, warn
+from ._xml import (
+    Loc,
+    ParsedFile,
+    Plugin,
+    Prop,
+    SceneFileError,
+    fail,
+    not_found,
+    parse_file,
+    resolve,
+    warn,
+)
 
 __all__ = ["load_scene"]
 
@@ -394,10 +407,10 @@ def _shape(obj: Plugin, loc: Loc, parsed: ParsedFile, index: int, cache: dict) -
             fn = r.string("filename", None)
             if fn is None:
                 raise fail(obj.loc, f"{r.what()}: missing 'filename'")
-            path = _resolve(obj, fn)
+            path, looked = resolve(fn, obj.search)
             floc = r.prop_loc("filename")
-            if not os.path.isfile(path):
-                raise fail(floc, f"{r.what()}: mesh file {fn!r} not found (looked for {path})")
+            if path is None or not os.path.isfile(path):
+                raise fail(floc, f"{r.what()}: " + not_found("mesh file", fn, looked))
             face_normals = r.bool("face_normals", False)
             if not face_normals:
                 src = "its vertex normals" if _file_has_normals(path) else "smooth vertex normals"
@@ -448,16 +461,6 @@ def _check_geometry(r: _Reader, mesh, sphere, emitting: bool, is_rect: bool) -> 
         if abs(u @ w) > 1e-6 * np.linalg.norm(u) * np.linalg.norm(w):
             raise fail(r.loc, f"{r.what()}: a rectangle emitter's to_world must keep its edges "
                               "perpendicular (no shear)")
-
-
-def _resolve(obj: Plugin, filename: str) -> str:
-    if os.path.isabs(filename):
-        return filename
-    for d in obj.search:
-        p = os.path.join(d, filename)
-        if os.path.exists(p):
-            return p
-    return os.path.join(obj.search[0], filename)
 
 
 def _point_light(obj: Plugin, parsed: ParsedFile) -> PointLight:
@@ -605,7 +608,10 @@ def load_scene(path: str | os.PathLike, *, overrides: dict | None = None) -> Sce
 
     **Arguments:**
 
-    - `path`: the XML file. Mesh and include filenames are relative to it.
+    - `path`: the XML file. Relative mesh and include filenames are found as Mitsuba 3's
+      file resolver finds them, in every file of the scene: in the main file's `<path>`
+      folders (the latest first), then the main file's folder, then the working directory.
+      (Mitsuba 3 ignores `<path>` in included files; so does jaxmis, with a warning.)
     - `overrides`: values for the file's `$name` parameters; they take precedence over its
       `<default>`s (like `mitsuba.load_file(path, name=value)`).
 
@@ -626,6 +632,7 @@ def _load(parsed: ParsedFile) -> Scene:
     r = _Reader(root, parsed)
     sensor, shapes, points = None, [], []
     cache: dict = {}
+    referenced = {id(parsed.deref(prop)) for prop in parsed.refs}
     for obj, loc in r.objects():
         cat = obj.category
         if cat == "sensor":
@@ -638,8 +645,11 @@ def _load(parsed: ParsedFile) -> Scene:
         elif cat == "emitter":
             if obj.type == "point":
                 points.append(_point_light(obj, parsed))
+            elif obj.type == "area" and id(obj) in referenced:
+                continue  # a definition, attached to the shapes that reference it
             elif obj.type == "area":
-                raise fail(loc, f"{obj.describe()}: an area emitter must be nested in a shape")
+                raise fail(loc, f"{obj.describe()}: an area emitter must be nested in a shape "
+                                "or referenced from one by its id")
             else:
                 raise _unsupported(obj, loc, "emitter", SUPPORTED_EMITTERS)
         elif cat == "integrator":

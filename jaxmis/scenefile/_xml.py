@@ -128,7 +128,8 @@ class Plugin:
     version: tuple[int, ...]
     props: dict[str, Prop] = dataclasses.field(default_factory=dict)
     children: list[Prop] = dataclasses.field(default_factory=list)  # unnamed objects/refs
-    search: list[str] = dataclasses.field(default_factory=list, repr=False)  # for filenames
+    #: The folders filenames are resolved against (`resolve`): one list shared by the file.
+    search: list[str] = dataclasses.field(default_factory=list, repr=False)
 
     def describe(self) -> str:
         ident = "" if self.id is None else f" id='{self.id}'"
@@ -192,6 +193,19 @@ def _integer(s: str, loc: Loc, what: str) -> int:
     return int(s)
 
 
+def resolve(filename: str, search: list[str]) -> tuple[str | None, list[str]]:
+    """Mitsuba 3's file resolver: an absolute `filename` as is, else the first of
+    `search/filename` that exists. Returns `(path or None, the paths looked at)`."""
+    if os.path.isabs(filename):
+        return (filename if os.path.exists(filename) else None), [filename]
+    looked = [os.path.join(d, filename) for d in search]
+    return next((p for p in looked if os.path.exists(p)), None), looked
+
+
+def not_found(what: str, filename: str, looked: list[str]) -> str:
+    return f"{what} {filename!r} not found (looked for {', '.join(looked)})"
+
+
 class _Parser:
     def __init__(self, params: dict[str, str]):
         # name -> [value, used]
@@ -199,6 +213,9 @@ class _Parser:
         self.ids: dict[str, Plugin] = {}
         self.refs: list[Prop] = []
         self.including: list[str] = []  # the files being parsed, outermost first
+        # Mitsuba 3's resolver: the main file's <path> entries (the latest first), the main
+        # file's folder, the working directory. Includes and meshes anywhere use it.
+        self.search: list[str] = []
 
     # ---- substitution ----------------------------------------------------------------
 
@@ -222,17 +239,19 @@ class _Parser:
 
     # ---- files -----------------------------------------------------------------------
 
-    def parse_file(self, path: str, search: list[str], include_loc: Loc | None = None):
+    def parse_file(self, path: str, include_loc: Loc | None = None):
         path = os.path.abspath(path)
+        if include_loc is None:
+            self.search[:] = dict.fromkeys([os.path.dirname(path), os.getcwd()])
         if path in self.including:
             raise fail(include_loc, f"<include> of {path} forms a cycle")
         self.including.append(path)
         try:
-            return self._parse_root(path, search)
+            return self._parse_root(path)
         finally:
             self.including.pop()
 
-    def _parse_root(self, path: str, search: list[str]):
+    def _parse_root(self, path: str):
         root = _read_xml(path)
         loc = Loc(path, root.line)
         if root.tag not in OBJECT_TAGS:
@@ -241,33 +260,22 @@ class _Parser:
         if "version" not in attrs:
             raise fail(loc, f"missing version attribute in root element <{root.tag}>")
         version = _parse_version(attrs["version"], loc)
-        search = [os.path.dirname(path)] + search
-        node = self._object(root, attrs, loc, version, search, is_root=True)
-        return node, search
-
-    def resolve_path(self, filename: str, search: list[str]) -> str:
-        if os.path.isabs(filename):
-            return filename
-        for d in search:
-            p = os.path.join(d, filename)
-            if os.path.exists(p):
-                return p
-        return os.path.join(search[0], filename)
+        return self._object(root, attrs, loc, version, is_root=True)
 
     # ---- elements --------------------------------------------------------------------
 
-    def _object(self, el: _El, attrs, loc, version, search, is_root=False) -> Plugin:
+    def _object(self, el: _El, attrs, loc, version, is_root=False) -> Plugin:
         allowed = {"type", "id", "name"} | ({"version"} if is_root else set())
         _check_attrs(el, attrs, loc, allowed, required=() if el.tag == "scene" else ("type",))
         node = Plugin(el.tag, attrs.get("type", el.tag), attrs.get("id"), loc, version,
-                      search=search)
+                      search=self.search)
         if node.id is not None:
             if node.id in self.ids:
                 raise fail(loc, f"duplicate id {node.id!r} (first defined at "
                                 f"{self.ids[node.id].loc})")
             self.ids[node.id] = node
         for child in el.children:
-            self._child(node, child, version, search)
+            self._child(node, child, version)
         if node.category == "bsdf" and node.type == "diffuse" and \
                 "diffuse_reflectance" in node.props and "reflectance" not in node.props:
             node.props["reflectance"] = node.props.pop("diffuse_reflectance")
@@ -282,7 +290,7 @@ class _Parser:
                                  f"(also at {node.props[name].loc})")
         node.props[name] = prop
 
-    def _child(self, node: Plugin, el: _El, version, search):
+    def _child(self, node: Plugin, el: _El, version):
         loc = Loc(node.loc.file, el.line)
         attrs = self.subst(el.attrs, loc)
         tag = el.tag
@@ -294,7 +302,7 @@ class _Parser:
         if tag in OBJECT_TAGS:
             if tag == "scene":
                 raise fail(loc, "<scene> can only be the root element")
-            child = self._object(el, attrs, loc, version, search)
+            child = self._object(el, attrs, loc, version)
             self._add(node, name, Prop("object", child, loc))
             return
         if tag in ("default",):
@@ -305,11 +313,10 @@ class _Parser:
             return
         if tag == "include":
             _check_attrs(el, attrs, loc, {"filename", "name"}, ("filename",))
-            path = self.resolve_path(attrs["filename"], search)
-            if not os.path.isfile(path):
-                raise fail(loc, f"<include>: file {attrs['filename']!r} not found "
-                                f"(looked for {path})")
-            inc, _ = self.parse_file(path, search[1:], include_loc=loc)
+            path, looked = resolve(attrs["filename"], self.search)
+            if path is None or not os.path.isfile(path):
+                raise fail(loc, "<include>: " + not_found("file", attrs["filename"], looked))
+            inc = self.parse_file(path, include_loc=loc)
             if inc.category == "scene":
                 for k, p in inc.props.items():
                     self._add(node, k, p)
@@ -333,10 +340,14 @@ class _Parser:
             return
         if tag == "path":
             _check_attrs(el, attrs, loc, {"value"}, ("value",))
-            p = self.resolve_path(attrs["value"], search)
-            if not os.path.isdir(p):
-                raise fail(loc, f"<path>: folder {attrs['value']!r} not found")
-            search.insert(1, p)
+            if len(self.including) > 1:
+                warn(loc, "<path> in an included file is ignored, as Mitsuba 3 ignores it (put "
+                          "it in the main scene file)")
+                return
+            p, looked = resolve(attrs["value"], self.search)
+            if p is None or not os.path.isdir(p):
+                raise fail(loc, "<path>: " + not_found("folder", attrs["value"], looked))
+            self.search.insert(0, os.path.abspath(p))
             return
         if tag in ("lookat", "lookAt", "translate", "rotate", "scale", "matrix"):
             raise fail(loc, f"<{tag}> can only appear inside a <transform>")
@@ -488,6 +499,7 @@ class ParsedFile:
     root: Plugin
     ids: dict[str, Plugin]
     path: str
+    refs: list[Prop] = dataclasses.field(default_factory=list)  # every <ref>, in file order
 
     def deref(self, prop: Prop) -> Plugin:
         """The plugin a `ref` or `object` property stands for."""
@@ -510,7 +522,7 @@ def parse_file(path, overrides: dict | None = None) -> ParsedFile:
         params[str(k)] = str(v).lower() if isinstance(v, bool) else str(v)
     p = _Parser(params)
     try:
-        root, _ = p.parse_file(path, [])
+        root = p.parse_file(path)
     except RecursionError:
         raise SceneFileError(f"{path}: elements or includes nested too deeply") from None
     for ref in p.refs:
@@ -522,4 +534,4 @@ def parse_file(path, overrides: dict | None = None) -> ParsedFile:
     if unused:
         warnings.warn(f"{path}: overrides not used by the file: {', '.join(unused)}",
                       SceneFileWarning, stacklevel=2)
-    return ParsedFile(root, p.ids, os.path.abspath(path))
+    return ParsedFile(root, p.ids, os.path.abspath(path), p.refs)
