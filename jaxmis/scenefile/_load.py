@@ -34,9 +34,15 @@ Mitsuba's default, diffuse 0.5, or black on area lights.
 
 **Emitters.** `area` inside a shape, or declared anywhere with an id that shapes reference
 (`radiance`), `point` (`position` or `to_world`,
-`intensity`). A uniform `<spectrum value="v">` as an emitter's colour is an equal-energy
-spectrum, `v * UNIFORM_SPECTRUM_RGB`, as in Mitsuba's RGB variants. `constant`, `envmap` and
+`intensity`, also `<spectrum type="blackbody">`). A uniform `<spectrum value="v">` as an
+emitter's colour is an equal-energy spectrum, `v * UNIFORM_SPECTRUM_RGB`, as in Mitsuba's RGB
+variants. `constant`, `envmap` and
 the rest: errors.
+
+**Spectra.** Wherever a colour is read, `<spectrum value="400:0.3, 500:0.6, ...">` and
+`<spectrum filename="...">` are converted to RGB as Mitsuba 3's RGB variants convert them
+(`_spectra`: CIE 1931, D65-weighted for non-emission values, reflectances clamped to [0, 1]
+with a warning); tested against Mitsuba's own values (`tests/test_spectra.py`).
 
 **Integrator.** Read for defaults only; a warning unless it is `direct` (or `path` with
 `max_depth=2`), or when it hides emitters.
@@ -53,6 +59,7 @@ from ..geometry import mesh as M
 from ..geometry import transform as T
 from ..render import bsdf as B
 from ..render.scene import AreaEmitter, PointLight, Scene, Sensor, Shape
+from . import _spectra as S
 from ._tables import CONDUCTORS, IORS
 from ._xml import (
     Loc,
@@ -140,23 +147,52 @@ class _Reader:
         prop = self._get(name, ("string",), "a <string>")
         return default if prop is None else prop.value
 
-    def rgb(self, name: str, default, illuminant: bool = False) -> tuple[float, float, float]:
+    def rgb(self, name: str, default, illuminant: bool = False,
+            bounded: bool = True) -> tuple[float, float, float]:
         """A constant colour. For emitters (`illuminant`), Mitsuba's RGB variants read a
         uniform `<spectrum value="v">` as an equal-energy spectrum: `v * UNIFORM_SPECTRUM_RGB`
-        (while `<float>` and `<rgb>` values are taken as RGB)."""
+        (while `<float>` and `<rgb>` values are taken as RGB). Sampled spectra and (emitters
+        only) `blackbody` are converted as `_spectra` says; `bounded` reflectances are clamped
+        to [0, 1] there, as Mitsuba clamps them."""
+        prop = self.p.props.get(name)
+        if prop is not None and prop.kind in ("object", "ref"):
+            obj = self.parsed.deref(prop)
+            if obj.category in ("spectrum", "texture") and obj.type == "blackbody":
+                self.used.add(name)
+                return self._blackbody(obj, prop.loc, name, illuminant)
         prop = self._get(name, ("float", "integer", "rgb", "spectrum"),
-                         "a constant (<rgb>, <float> or uniform <spectrum>)")
+                         "a constant (<rgb>, <float> or <spectrum>)")
         if prop is None:
             return tuple(float(c) for c in np.broadcast_to(default, (3,)))
         v = prop.value
         if prop.kind in ("float", "integer"):
             v = (float(v),) * 3
+        elif isinstance(v, S.SampledSpectrum):
+            bounded = bounded and not illuminant
+            v, clamped = S.to_srgb(v, emission=illuminant, bounded=bounded)
+            if clamped:
+                warn(prop.loc, f"{self.what()}: the spectrum of {name!r} converts to an RGB "
+                               f"outside [0, {1 if bounded else 'inf'}); clamped to {v}, as "
+                               "Mitsuba clamps it")
         elif prop.kind == "spectrum" and illuminant:
             v = tuple(float(x * w) for x, w in zip(v, UNIFORM_SPECTRUM_RGB))
         if not all(0 <= c <= MAX_MAGNITUDE for c in v):
             raise fail(prop.loc, f"{self.what()}: {name!r} must lie in [0, {MAX_MAGNITUDE:g}] "
                                  f"per channel, got {tuple(v)}")
         return tuple(v)
+
+    def _blackbody(self, obj: Plugin, loc: Loc, name: str, illuminant: bool):
+        if not illuminant:
+            raise fail(loc, f"{self.what()}: a blackbody spectrum for {name!r}: only emitters "
+                            "take one")
+        r = _Reader(obj, self.parsed)
+        temperature = r.float("temperature", None)
+        if temperature is None or not 0 < temperature <= 1e6:
+            raise fail(obj.loc, f"{r.what()}: 'temperature' in kelvin, in (0, 1e6], is "
+                                f"required, got {temperature}")
+        r.done()
+        rgb, _ = S.to_srgb(S.blackbody(temperature), emission=True, bounded=False)
+        return rgb
 
     def point(self, name: str, default) -> np.ndarray:
         prop = self._get(name, ("point", "vector"), "a <point>")
@@ -254,7 +290,7 @@ def _conductor_ior(r: _Reader):
         if not (r.has("eta") or r.has("k")) and r.p.version < (2, 0, 0):
             warn(r.loc, f"{r.what()}: no material/eta/k: using Mitsuba 3's default (a perfect "
                         "mirror, material='none'); Mitsuba 0.5's default was 'Cu'")
-        eta, k = r.rgb("eta", 0.0), r.rgb("k", 1.0)
+        eta, k = r.rgb("eta", 0.0, bounded=False), r.rgb("k", 1.0, bounded=False)
     return tuple(e / ext for e in eta), tuple(x / ext for x in k)
 
 

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from ..geometry import transform as T
+from ._spectra import SampledSpectrum
 
 __all__ = ["Loc", "Plugin", "Prop", "SceneFileError", "SceneFileWarning", "parse_file",
            "to_snake_case"]
@@ -262,6 +263,25 @@ class _Parser:
         version = _parse_version(attrs["version"], loc)
         return self._object(root, attrs, loc, version, is_root=True)
 
+    def _spectrum_file(self, filename: str, loc: Loc, what: str) -> SampledSpectrum:
+        """A spectrum file (Mitsuba's `.spd`): a `wavelength value` pair per line, `#`
+        comments and blank lines ignored."""
+        path, looked = resolve(filename, self.search)
+        if path is None or not os.path.isfile(path):
+            raise fail(loc, f"{what}: " + not_found("spectrum file", filename, looked))
+        with open(path, "rb") as f:
+            lines = f.read().decode("utf-8", errors="replace").splitlines()
+        tokens = []
+        for i, line in enumerate(lines, 1):
+            fields = line.split("#")[0].split()
+            if not fields:
+                continue
+            if len(fields) != 2:
+                raise fail(Loc(path, i), f"spectrum file (read by {what} at {loc}): expected "
+                                         f"'wavelength value', got {line.strip()!r}")
+            tokens.append(":".join(fields))
+        return _spectrum_pairs(tokens, Loc(path, 1), f"spectrum file (read by {what} at {loc})")
+
     # ---- elements --------------------------------------------------------------------
 
     def _object(self, el: _El, attrs, loc, version, is_root=False) -> Plugin:
@@ -388,14 +408,13 @@ class _Parser:
             return tuple(v * 3 if len(v) == 1 else v)
         if tag == "spectrum":
             _check_attrs(el, attrs, loc, {"name", "value", "filename"}, ("name",))
-            if "filename" in attrs or ":" in attrs.get("value", ""):
-                raise fail(loc, f"{what}: only a single uniform value is supported (a "
-                                "wavelength-dependent spectrum would need spectral "
-                                "rendering): use <rgb> or a named conductor 'material'")
-            v = _floats(attrs.get("value", ""), loc, what)
-            if len(v) != 1:
-                raise fail(loc, f"{what}: needs one value, got {len(v)}")
-            return (v[0],) * 3
+            if ("filename" in attrs) == ("value" in attrs):
+                raise fail(loc, f"{what}: give either 'value' or 'filename'")
+            if "filename" in attrs:
+                return self._spectrum_file(attrs["filename"], loc, what)
+            if ":" in attrs["value"]:
+                return _spectrum_pairs(attrs["value"].replace(",", " ").split(), loc, what)
+            return (_floats(attrs["value"], loc, what, count=1)[0],) * 3
         if tag in ("point", "vector"):
             return _xyz(el, attrs, loc, what, 0.0, {"name"}, required=True)
         if tag == "transform":
@@ -408,6 +427,24 @@ class _Parser:
                 raise fail(loc, f"{what}: the composed transform overflows")
             return m
         raise AssertionError(tag)
+
+
+def _spectrum_pairs(tokens: list[str], loc: Loc, what: str) -> SampledSpectrum:
+    """`wavelength:value` tokens, as Mitsuba reads them (no spaces around the colon)."""
+    pairs = []
+    for t in tokens:
+        parts = t.split(":")
+        if len(parts) != 2 or not all(_NUMBER.fullmatch(x) for x in parts):
+            raise fail(loc, f"{what}: invalid spectrum entry {t!r} (expected "
+                            "wavelength:value pairs, e.g. 400:0.5, 700:0.8)")
+        pairs.append((float(parts[0]), float(parts[1])))
+    if pairs and not np.all(np.isfinite(pairs)):
+        raise fail(loc, f"{what}: non-finite value in the spectrum")
+    wavelengths, values = (tuple(c) for c in zip(*pairs)) if pairs else ((), ())
+    try:
+        return SampledSpectrum(wavelengths, values)
+    except ValueError as e:
+        raise fail(loc, f"{what}: {e}") from None
 
 
 def _check_attrs(el: _El, attrs, loc: Loc, allowed, required=()):
