@@ -27,6 +27,7 @@ from jaxmis.render.scene import AreaEmitter, Shape
 
 K_SIGMA = 4.0
 FLOOR = 0.1
+UNBIASED_SPP = 32768  # passes of the unbiasedness test: se ~ 0.055% of the value
 TRAINED = RenderConfig(techniques=("bsdf", "spherical"), light_selection="trained",
                        selection_tile=1, selection_floor=FLOOR, seed=5, layers=True)
 
@@ -110,13 +111,22 @@ def rendered(strategy="power", intersect="auto", spp=64, **kw):
     return render(dark_scene(), cfg, progress=False)
 
 
+@pytest.mark.parametrize("scale", [1.0, 1.005, 0.995], ids=["as-rendered", "+0.5%", "-0.5%"])
 @pytest.mark.parametrize("strategy", ["power", "optimal"])
-def test_trained_selection_unbiased(strategy):
-    res = rendered(strategy)
-    img = res.image[..., 0].astype(np.float64)
+def test_trained_selection_unbiased(strategy, scale):
+    """|image mean - closed form| < K_SIGMA * se at UNBIASED_SPP passes (2M samples on the
+    8 x 8 film): se is about 0.055% of the value (seeds 5 and 6, power and optimal: errors
+    +0.04% to +0.11%, z <= 1.9), so K_SIGMA * se < 0.25% of it and the same image scaled by
+    1 +- 0.5% (a 0.5% bias) fails the bound (z >= 7 measured)."""
+    res = rendered(strategy, spp=UNBIASED_SPP)
+    img = scale * res.image[..., 0].astype(np.float64)
     var = res.layers["variance"][..., 0].astype(np.float64)
     err, se = (img - EXPECTED).mean(), np.sqrt(var.sum()) / img.size
-    assert abs(err) < K_SIGMA * se, f"{strategy}: |err| = {abs(err):.3e} >= {K_SIGMA} * {se:.3e}"
+    assert K_SIGMA * se < 0.0025 * EXPECTED.mean(), f"bound {K_SIGMA * se:.3e} too wide"
+    within = abs(err) < K_SIGMA * se
+    assert within == (scale == 1.0), (
+        f"{strategy} x {scale}: err = {err:+.3e} ({err / EXPECTED.mean():+.3%}), "
+        f"bound {K_SIGMA} * se = {K_SIGMA * se:.3e}")
     training = res.stats["selection_training"]
     assert training["passes"] == 8 and training["tile"] == 1 and training["floor"] == FLOOR
     assert 0 < training["seconds"] <= res.stats["wall_seconds"]
