@@ -12,9 +12,18 @@ the fold agree to 1e-12.
 Bounds (fixed seeds): P = 1024 pixels replicate (nearly) the same integral; with each
 pixel's variance layer v_k, the image-mean error has standard error se = sqrt(sum v_k) / P.
 - Unbiased strategies: |mean error| < 4 se.
-- `optimal` (direct) and `optimal-indep` are only consistent (O(1/T) bias): at 256 spp
-  |mean error| < 4 se + 0.3% (direct) or + 1.2% (independent A/b: E[inverse(A_hat)] is not
-  inverse(A), and to first order it is the balance estimate plus the noise of A_hat).
+- `optimal` (direct) and `optimal-indep` are only consistent: alpha solves a system of
+  estimated moments, E[inverse(A_hat) b_hat] is not inverse(A) b, and a second-order
+  expansion around (A, b) gives E[F_T] = F + c / T + O(1 / T^2) after T passes (a ratio
+  estimator's bias; at 256 spp on `stacked` +0.49% for optimal-indep, z = 6.6, and +0.26%,
+  z = 5.6, for optimal, with every technique). The half-sample jackknife
+  F_J = 2 F_T - (F_{T/2}' + F_{T/2}'') / 2 (the halves: passes 0-127 and 128-255) removes
+  the c / T term, so E[F_J] = F + O(1 / T^2), and is tested as the unbiased ones are, with
+  se = the pixels' empirical standard deviation of F_J - reference / sqrt(P) (within 4% of
+  the variance layer's): no hand-set allowance. Measured |z| <= 1.9 on every scene and
+  technique set; `test_jackknife_bound_rejects_half_percent_bias` shows a 0.5% bias fails
+  the bound where se allows (on `stacked`, se = 0.05-0.08% of the value; on
+  `sphere_horizon` with bsdf+area se = 0.65% and a 0.5% bias is not detectable).
 - Variance layer: the pixels' empirical variance over the mean variance layer in [0.8, 1.25]
   (with 1024 replicates the sample variance has a relative standard error ~4-8%).
 - Fan et al. is biased by design (see test_render.py); only its variance layer is checked.
@@ -33,7 +42,7 @@ from jaxmis.render.render import RenderConfig, render
 
 SIZE, SPP, SEED = HS.WIDTH, 256, 7
 K_SIGMA = 4.0
-CONSISTENT_SLACK = {"optimal": 0.003, "optimal-indep": 0.012}
+CONSISTENT = ("optimal", "optimal-indep")  # O(1/T) bias: tested through the jackknife
 TECHNIQUE_SETS = {
     "rect": [("bsdf", "area"), ("bsdf", "spherical"), ("bsdf", "spherical", "parallel"),
              ("area", "spherical", "parallel"), ("bsdf", "area", "spherical", "parallel")],
@@ -85,14 +94,25 @@ def recorded(scene: str):
     return result, pdfs, f, reference
 
 
-def evaluate(scene: str, techniques: tuple, strategy: E.Strategy):
+def evaluate(scene: str, techniques: tuple, strategy: E.Strategy, passes=slice(None)):
     """(image [P], variance layer [P], reference [P]) of `strategy` on the recorded samples
-    of `techniques` (a subset of the scene's)."""
+    of `techniques` (a subset of the scene's), of the `passes` given."""
     _, pdfs, f, reference = recorded(scene)
     idx = [HS.TECHNIQUES[scene].index(t) for t in techniques]
+    pdfs, f = pdfs[:, passes], f[:, passes]
     est = E.run(strategy, jnp.asarray(pdfs[:, :, idx][..., idx]), jnp.asarray(f[:, :, idx]),
                 (1,) * len(idx))
     return np.asarray(est.value)[:, 0], np.asarray(est.layers["variance"])[:, 0], reference
+
+
+def jackknifed(scene: str, techniques: tuple, strategy: E.Strategy):
+    """The half-sample jackknife of `strategy` per pixel: 2 F_T - (F_first + F_second) / 2,
+    the halves being the first and the last SPP / 2 passes."""
+    half = SPP // 2
+    whole = evaluate(scene, techniques, strategy)[0]
+    first = evaluate(scene, techniques, strategy, slice(None, half))[0]
+    second = evaluate(scene, techniques, strategy, slice(half, None))[0]
+    return 2 * whole - (first + second) / 2
 
 
 def _cases():
@@ -117,11 +137,39 @@ def test_strategy_matches_reference(scene, techniques, name):
     assert 0.8 < ratio < 1.25, f"{label}: empirical variance / variance layer = {ratio:.3f}"
     if name == "fan":
         return
-    bound = K_SIGMA * se + CONSISTENT_SLACK.get(name, 0.0) * reference.mean()
+    if name in CONSISTENT:
+        image = jackknifed(scene, techniques, E.make_strategy(name))
+        d = image - reference
+        se = d.std(ddof=1) / np.sqrt(d.size)
+        label += " (jackknife)"
+    bound = K_SIGMA * se
     assert abs(d.mean()) < bound, (
         f"{label}: image mean {image.mean():.5f} vs reference {reference.mean():.5f}: "
         f"error {d.mean():+.2e} ({d.mean() / reference.mean():+.3%}), bound {bound:.2e} "
         f"(se {se:.2e})")
+
+
+@pytest.mark.parametrize("scale", [1.005, 0.995], ids=["+0.5%", "-0.5%"])
+@pytest.mark.parametrize("techniques", [("bsdf", "area", "spherical", "parallel"),
+                                        ("area", "spherical", "parallel")],
+                         ids=["all", "light-only"])
+@pytest.mark.parametrize("name", CONSISTENT)
+def test_jackknife_bound_rejects_half_percent_bias(name, techniques, scale):
+    """On `stacked` (where the O(1/T) bias is largest) the jackknife's bound is narrow
+    enough that the jackknifed image scaled by 1 +- 0.5% fails it, while the plain
+    estimate's own bias is detected at K_SIGMA (which the old allowance of 1.2% hid)."""
+    image = jackknifed("stacked", techniques, E.make_strategy(name))
+    reference = evaluate("stacked", techniques, E.Balance())[2]
+    d = image - reference
+    bound = K_SIGMA * d.std(ddof=1) / np.sqrt(d.size)
+    biased = scale * image - reference
+    assert abs(biased.mean()) >= bound, (
+        f"{name} x {scale}: error {biased.mean() / reference.mean():+.3%} within the bound "
+        f"{bound / reference.mean():.3%}")
+    plain = evaluate("stacked", techniques, E.make_strategy(name))[0] - reference
+    assert abs(plain.mean()) >= K_SIGMA * plain.std(ddof=1) / np.sqrt(plain.size), (
+        f"{name}: the plain estimate's bias {plain.mean() / reference.mean():+.3%} is no "
+        "longer detectable; is the jackknife still needed?")
 
 
 def test_render_is_the_fold_of_its_samples():
