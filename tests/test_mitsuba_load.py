@@ -775,3 +775,34 @@ def test_scene_parameters_from_the_caller(tmp_path, capsys):
     assert "-D" in capsys.readouterr().err
     assert main(["render", str(LAYERED), "-D", "res", "--out", out]) == 2
     assert "NAME=VALUE" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("integrator,expect", [
+    ('<integrator type="direct"/>', None),
+    ('<integrator type="direct"><integer name="emitter_samples" value="1"/>'
+     '<integer name="bsdf_samples" value="1"/></integrator>', None),
+    ('<integrator type="path"><integer name="max_depth" value="2"/></integrator>', None),
+    ('<integrator type="direct"><integer name="emitter_samples" value="4"/></integrator>',
+     "emitter_samples=4, bsdf_samples=1 are not applied"),
+    ('<integrator type="direct"><integer name="shading_samples" value="2"/></integrator>',
+     "emitter_samples=2, bsdf_samples=2"),
+    ('<integrator type="direct"><integer name="emitter_samples" value="0"/>'
+     '<integer name="bsdf_samples" value="0"/></integrator>', "only the emitters seen"),
+    ('<integrator type="path"><integer name="max_depth" value="5"/></integrator>',
+     "max_depth=5: jaxmis has no path tracer"),
+    ('<integrator type="path"/>', "max_depth=-1: jaxmis has no path tracer"),
+    ('<integrator type="volpath"/>', "direct illumination only"),
+])
+def test_integrator_is_honoured_or_reported(tmp_path, integrator, expect):
+    import warnings
+
+    p = write(tmp_path, scene_xml(integrator + '\n<shape type="cube"/>'))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        load_scene(p)
+    msgs = [str(w.message) for w in caught]
+    if expect is None:
+        assert msgs == []
+    else:
+        assert len(msgs) == 1 and "\n" not in msgs[0], msgs
+        assert msgs[0].startswith(f"{p}:{line_of(p, '<integrator')}: ") and expect in msgs[0]

@@ -44,8 +44,11 @@ the rest: errors.
 (`_spectra`: CIE 1931, D65-weighted for non-emission values, reflectances clamped to [0, 1]
 with a warning); tested against Mitsuba's own values (`tests/test_spectra.py`).
 
-**Integrator.** Read for defaults only; a warning unless it is `direct` (or `path` with
-`max_depth=2`), or when it hides emitters.
+**Integrator.** jaxmis renders direct illumination, one sample of each technique per pass
+(Mitsuba's `direct` with `emitter_samples = bsdf_samples = 1`, or `path` with `max_depth=2`);
+a one-line warning says where the file's integrator differs: other sample counts (the same
+expected image), `path` with another `max_depth` (no path tracer), other types, hidden
+emitters.
 """
 
 from __future__ import annotations
@@ -623,15 +626,31 @@ def _film(obj: Plugin, loc: Loc, parsed: ParsedFile) -> tuple[int, int]:
 
 
 def _integrator(obj: Plugin, parsed: ParsedFile):
+    """The file's integrator is reported where jaxmis's render differs from it: jaxmis renders
+    direct illumination with one sample of each chosen technique per pass."""
     r = _Reader(obj, parsed)
-    direct = obj.type == "direct" or (obj.type == "path" and r.int("max_depth", -1) == 2)
-    if not direct:
+    if obj.type == "direct":
+        shading = r.int("shading_samples", 1)
+        counts = r.int("emitter_samples", shading), r.int("bsdf_samples", shading)
+        if counts == (0, 0):
+            warn(obj.loc, f"{r.what()}: with no emitter or BSDF samples Mitsuba shows only the "
+                          "emitters seen directly; jaxmis renders direct illumination")
+        elif counts != (1, 1):
+            warn(obj.loc, f"{r.what()}: emitter_samples={counts[0]}, bsdf_samples="
+                          f"{counts[1]} are not applied: jaxmis draws one sample of each "
+                          "technique (--techniques) per pass (the same expected image)")
+    elif obj.type == "path":
+        depth = r.int("max_depth", -1)
+        if depth != 2:
+            warn(obj.loc, f"{r.what()}: max_depth={depth}: jaxmis has no path tracer and "
+                          "renders direct illumination only (Mitsuba's path with max_depth=2)")
+    else:
         warn(obj.loc, f"{r.what()}: jaxmis renders direct illumination only (like Mitsuba's "
                       "'direct' integrator)")
     if r.bool("hide_emitters", False):
         warn(r.prop_loc("hide_emitters"), f"{r.what()}: hide_emitters is not supported "
                                           "(emitters stay visible)")
-    r.ignore(*obj.props)  # integrator settings are read for defaults only
+    r.ignore(*obj.props)  # the rest (rr_depth, ...) does not change direct illumination
 
 
 # --------------------------------------------------------------------------------------
