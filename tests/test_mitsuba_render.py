@@ -16,7 +16,15 @@ per-pixel sample variance across batches: `sum_p s_p^2 / (B * 64^2)` (pixels are
 so a block's estimate has 64 (B - 1) degrees of freedom). K = 4: with 3 scenes x 12 blocks x
 3 channels = 108 comparisons, a Gaussian false alarm has probability ~0.7 %; the seeds are
 fixed, so the test is deterministic. Image means (over all pixels and channels) must agree
-within 1 %.
+within MEAN_Z sigma, sigma from the per-pixel variance across batches of both renderers
+(`mean_sigma`), MEAN_Z = 3.40 (3 sigma Sidak-corrected to a 1 % family-wise false-alarm rate
+over the 15 image-mean comparisons); this replaces a 1 % tolerance, about 7 sigma on
+box_area_v3. The power heuristic's image-mean test renders MEAN_SPP_FACTOR = 4 times the
+block test's jaxmis spp, so that sigma is 0.09 / 0.12 / 0.10 % of the value (box_area_v3,
+meshlight_v05, spheres_v05; measured differences +0.05 / -0.22 / -0.33 %, z = +0.6 / -1.8 /
+-3.2) and on box_area_v3 the image scaled by 1 +- 0.5 % fails the bound (z = +6.2 / -5.1).
+On the other two a 0.5 % bias is not detectable at this cost: their measured differences
+(-0.22 %, -0.33 %) plus +0.5 % give z = +2.3 and +1.6 (`test_image_mean_bound_rejects_...`).
 
 Mitsuba runs in `scalar_rgb` (works as installed); the module is skipped without mitsuba.
 Light technique: jaxmis uses the one Mitsuba uses, 'spherical' (cone) for spheres, 'area'
@@ -43,8 +51,8 @@ from jaxmis.render.render import RenderConfig, render  # noqa: E402
 SCENES = pathlib.Path(__file__).parent / "scenes"
 BLOCK = 8
 K = 4.0
-MEAN_TOLERANCE = 0.01
 BATCHES = 4
+MEAN_SPP_FACTOR = 4  # the image-mean test's jaxmis spp over the block test's
 
 # scene file -> (jaxmis light technique, jaxmis spp per batch, Mitsuba spp per batch)
 CASES = {
@@ -94,13 +102,45 @@ def rendered(request):
     return name, _jaxmis_batches(path, technique, jx_spp), _mitsuba_batches(path, mi_spp)
 
 
-def test_image_means_match(rendered):
-    name, jx, ref = rendered
-    m_jx, m_ref = jx.mean(), ref.mean()
-    assert m_ref > 0
-    rel = (m_jx - m_ref) / m_ref
-    assert abs(rel) < MEAN_TOLERANCE, (
-        f"{name}: image mean jaxmis {m_jx:.6g} vs Mitsuba {m_ref:.6g} ({100 * rel:+.2f} %)")
+OPTIMAL = ("optimal", "optimal-progressive", "optimal-trained", "optimal-indep")
+# image-mean bound: 3 sigma per comparison, Sidak-corrected to a 1 % family-wise false-alarm
+# rate over the len(CASES) x (1 + len(OPTIMAL)) = 15 comparisons (power and every optimal
+# strategy): |z| < 3.40
+MEAN_Z = float(-scipy.stats.norm.ppf((1 - 0.99 ** (1 / (len(CASES) * (1 + len(OPTIMAL)))))
+                                     / 2))
+
+
+def mean_sigma(jx: np.ndarray, ref: np.ndarray) -> float:
+    """The standard deviation of the difference of the two image means (all pixels and
+    channels of the B-batch averages), from each pixel's sample variance across batches."""
+    pixels = ref[0].size
+    return float(np.sqrt((jx.var(0, ddof=1).sum() / len(jx) + ref.var(0, ddof=1).sum()
+                          / len(ref)) / pixels**2))
+
+
+def mean_z(name: str, scale: float = 1.0) -> float:
+    """(jaxmis image mean x scale - Mitsuba's) / sigma, power heuristic at MEAN_SPP_FACTOR
+    times the block test's spp."""
+    technique, jx_spp, mi_spp = CASES[name]
+    path = SCENES / name
+    jx = _jaxmis_batches(path, technique, MEAN_SPP_FACTOR * jx_spp)
+    ref = _mitsuba_batches(path, mi_spp)
+    assert ref.mean() > 0
+    return float((scale * jx.mean() - ref.mean()) / mean_sigma(scale * jx, ref))
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_image_means_match(name):
+    z = mean_z(name)
+    assert abs(z) < MEAN_Z, f"{name}: image means differ by {z:+.2f} sigma (bound {MEAN_Z:.2f})"
+
+
+@pytest.mark.parametrize("scale", [1.005, 0.995], ids=["+0.5%", "-0.5%"])
+def test_image_mean_bound_rejects_half_percent_bias(scale):
+    """On box_area_v3 the image-mean bound is narrow enough (sigma 0.09 % of the value) that
+    jaxmis's image scaled by 1 +- 0.5 % fails it."""
+    z = mean_z("box_area_v3.xml", scale)
+    assert abs(z) >= MEAN_Z, f"x {scale}: z = {z:+.2f} within the bound {MEAN_Z:.2f}"
 
 
 def test_block_means_match(rendered):
@@ -134,12 +174,6 @@ def test_block_stats_detects_a_bias():
     assert z[0, 0].min() > K and z.reshape(-1, 3)[1:].max() < K
 
 
-OPTIMAL = ("optimal", "optimal-progressive", "optimal-trained", "optimal-indep")
-# image-mean bound: 3 sigma per comparison, Sidak-corrected to a 1 % family-wise false-alarm
-# rate over the len(CASES) x len(OPTIMAL) = 12 comparisons: |z| < 3.34
-MEAN_Z = float(-scipy.stats.norm.ppf((1 - 0.99 ** (1 / (len(CASES) * len(OPTIMAL)))) / 2))
-
-
 @pytest.mark.parametrize("strategy", OPTIMAL)
 @pytest.mark.parametrize("name", sorted(CASES))
 def test_optimal_strategies_match_mitsuba(name, strategy):
@@ -151,9 +185,7 @@ def test_optimal_strategies_match_mitsuba(name, strategy):
     technique, jx_spp, mi_spp = CASES[name]
     path = SCENES / name
     jx, ref = _jaxmis_batches(path, technique, jx_spp, strategy), _mitsuba_batches(path, mi_spp)
-    pixels = ref[0].size
-    sigma = np.sqrt((jx.var(0, ddof=1).sum() / len(jx) + ref.var(0, ddof=1).sum() / len(ref))
-                    / pixels**2)
+    sigma = mean_sigma(jx, ref)
     diff = jx.mean() - ref.mean()
     assert abs(diff) < MEAN_Z * sigma, (
         f"{name} {strategy}: image mean {jx.mean():.6g} vs Mitsuba {ref.mean():.6g} "
