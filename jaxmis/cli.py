@@ -3,7 +3,7 @@ registers its parser and sets `run=<function(args) -> exit status>`; list it in 
 
 Bad input ends a command before any work with one line on stderr and exit status 2; SIGINT and
 SIGTERM end it with one line and status 130 / 143, leaving no partial or temporary files (every
-result is written atomically, `jaxmis.io`).
+result is written atomically, `jaxmis.io`; signals are handled by `jaxmis.interrupt`).
 """
 
 import argparse
@@ -18,16 +18,9 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from .checks import MAX_BETA, MAX_INT, MAX_SEED, Integer, Real, argtype
+from .interrupt import Interrupted, check, end_process, interruptible, message
 
 COMMANDS = []
-
-
-class Interrupted(KeyboardInterrupt):
-    """SIGINT or SIGTERM arrived; `signum` says which."""
-
-    def __init__(self, signum: int):
-        super().__init__(signum)
-        self.signum = signum
 
 
 class _Parser(argparse.ArgumentParser):
@@ -98,7 +91,7 @@ def _run_toy(args: argparse.Namespace) -> int:
 
     try:
         data = json.loads(args.problem.read_text(encoding="utf-8"))
-        toy.parse_problem(data)
+        toy.check_memory(toy.parse_problem(data), args.iterations)
     except UnicodeDecodeError as error:
         print(f"jaxmis toy: {args.problem}: not UTF-8 text ({error.reason} at byte "
               f"{error.start})", file=sys.stderr)
@@ -123,7 +116,11 @@ def _run_toy(args: argparse.Namespace) -> int:
     result["meta"] = io.run_metadata(command=["jaxmis", *args.argv], seed=args.seed, config=config)
     print(format_toy(result))
     if args.json is not None:
-        io.write_json(args.json, result)
+        try:
+            io.write_json(args.json, result)
+        except io.WriteError as error:
+            print(f"jaxmis toy: {error}", file=sys.stderr)
+            return 2
     return 0
 
 
@@ -163,31 +160,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 @contextlib.contextmanager
-def _interruptible():
-    """SIGINT and SIGTERM raise `Interrupted` (main thread only), also in a process started
-    with them ignored or blocked (as by some launchers and test runners)."""
-
-    def handler(signum, frame):
-        raise Interrupted(signum)
-
-    signals = {signal.SIGINT, signal.SIGTERM}
-    try:
-        previous = {s: signal.signal(s, handler) for s in signals}
-    except ValueError:  # not the main thread: leave signals alone
-        yield
-        return
-    posix = hasattr(signal, "pthread_sigmask")
-    mask = signal.pthread_sigmask(signal.SIG_UNBLOCK, signals) if posix else None
-    try:
-        yield
-    finally:
-        if posix:
-            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
-        for s, h in previous.items():
-            signal.signal(s, h)
-
-
-@contextlib.contextmanager
 def _one_line_warnings(prog: str):
     """Warnings print as `PROG: warning: MESSAGE`, without the source line that Python's
     default format adds (the message names the file and line that it is about)."""
@@ -201,20 +173,29 @@ def _one_line_warnings(prog: str):
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run `jaxmis` with `argv` (default `sys.argv[1:]`); returns the exit status."""
-    argv = list(sys.argv[1:] if argv is None else argv)
+    """Run `jaxmis` with `argv` (default `sys.argv[1:]`); returns the exit status.
+
+    Without `argv` (as the `jaxmis` program), an interrupted run ends the process at once
+    (`interrupt.end_process`): threads still compiling could hang or crash its teardown."""
+    program = argv is None
+    argv = list(sys.argv[1:] if program else argv)
+    # the subcommand's name before parsing: building the parser imports JAX (seconds)
+    command = next((a for a in argv if not a.startswith("-")), None)
     try:
-        args = build_parser().parse_args(argv)
-    except SystemExit as exit_:  # --help, or a one-line error (status 2)
-        return int(exit_.code or 0)
-    args.argv = argv
-    try:
-        with _interruptible(), _one_line_warnings(f"jaxmis {args.command}"):
-            return args.run(args)
+        with interruptible(command):
+            try:
+                args = build_parser().parse_args(argv)
+            except SystemExit as exit_:  # --help, or a one-line error (status 2)
+                return int(exit_.code or 0)
+            args.argv = argv
+            check()  # a signal while the parser imported JAX
+            with _one_line_warnings(f"jaxmis {args.command}"):
+                return args.run(args)
     except KeyboardInterrupt as error:
         signum = error.signum if isinstance(error, Interrupted) else signal.SIGINT
-        print(f"jaxmis {args.command}: interrupted ({signal.Signals(signum).name})",
-              file=sys.stderr)
+        print(message(command, signum), file=sys.stderr)
+        if program:
+            end_process(128 + signum)
         return 128 + signum
 
 

@@ -10,6 +10,7 @@ import datetime
 import functools
 import hashlib
 import importlib.metadata
+import io
 import json
 import os
 import platform
@@ -22,6 +23,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from . import interrupt
 
 DEFAULT_PACKAGES = ("jaxmis", "jax", "jaxlib", "numpy", "scipy", "equinox")
 
@@ -44,32 +47,90 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
         yield tmp
 
 
+class WriteError(OSError):
+    """A result could not be written (a full disk, a folder gone): `cannot write PATH:
+    reason`."""
+
+    def __str__(self):
+        return self.strerror
+
+
 @contextlib.contextmanager
-def atomic_paths(*paths: str | os.PathLike) -> Iterator[list[Path]]:
+def atomic_paths(*paths: str | os.PathLike, checkpoint: bool = False) -> Iterator[list[Path]]:
     """`atomic_path` for several files written together (an image and its sidecars): each
     is renamed into place only once the whole block has finished, so an error or an interrupt
     leaves none of them half-written.
 
+    An `OSError` in the block (write to the temporaries through `Stream` where the writer
+    takes a file object, so that numpy's and OpenEXR's errors carry their cause) becomes a
+    `WriteError` naming the destination. Once SIGINT or SIGTERM has arrived
+    (`jaxmis.interrupt`), nothing is renamed into place (`Interrupted` is raised), unless the
+    files are a `checkpoint`, which an interrupted run writes on its way out.
+
     **Returns:** a context manager yielding the temporary `Path`s, in the order of `paths`.
     """
+    paths = [Path(p) for p in paths]
     tmps = []
-    try:
-        for path in map(Path, paths):
-            path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.",
-                                       suffix=path.suffix)
-            os.close(fd)
-            tmps.append(Path(tmp))
-        yield tmps
-        umask = os.umask(0)
-        os.umask(umask)
-        with signals_deferred():  # an interrupt lands after all renames, or before any
-            for tmp, path in zip(tmps, paths):
-                os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; the usual permissions
-                os.replace(tmp, path)
-    finally:
-        for tmp in tmps:
-            tmp.unlink(missing_ok=True)
+    with contextlib.ExitStack() as registered:
+        if checkpoint:
+            registered.enter_context(interrupt.saving())
+        try:
+            for path in paths:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.",
+                                           suffix=path.suffix)
+                os.close(fd)
+                tmps.append(Path(tmp))
+                registered.enter_context(interrupt.temporary(tmps[-1]))
+            yield tmps
+            umask = os.umask(0)
+            os.umask(umask)
+            # an interrupt lands after all renames, or before any
+            with interrupt.renaming(), signals_deferred():
+                if not checkpoint:
+                    interrupt.check()
+                for tmp, path in zip(tmps, paths):
+                    os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; the usual permissions
+                    os.replace(tmp, path)
+        except WriteError:
+            raise
+        except OSError as error:
+            # the file named, else the one being created, else the first (written together)
+            named = [p for t, p in zip(tmps, paths) if str(t) == error.filename]
+            failed = named[0] if named else paths[len(tmps) if len(tmps) < len(paths) else 0]
+            raise WriteError(error.errno, f"cannot write {failed}: "
+                             f"{error.strerror or error}") from None
+        finally:
+            for tmp in tmps:
+                tmp.unlink(missing_ok=True)
+
+
+class Stream(io.RawIOBase):
+    """`file` (opened for binary writing) as a plain writable stream: numpy writes a real
+    file with `tofile`, whose failures ("12288 requested and 992 written") lose their cause;
+    through this it calls `write`, whose `OSError` keeps it (`No space left on device`) and
+    gains the file's name."""
+
+    def __init__(self, file):
+        self.file = file
+
+    def writable(self):
+        return True
+
+    def seekable(self):
+        return True
+
+    def write(self, data):
+        try:
+            return self.file.write(data)
+        except OSError as error:
+            raise OSError(error.errno, error.strerror, self.file.name) from None
+
+    def tell(self):
+        return self.file.tell()
+
+    def seek(self, offset, whence=0):
+        return self.file.seek(offset, whence)
 
 
 @contextlib.contextmanager

@@ -28,6 +28,7 @@ from jaxtyping import Array, ArrayLike, Float, Int, PRNGKeyArray
 from tqdm.auto import tqdm
 
 from . import estimators as _est
+from . import interrupt
 from . import solve as _solve
 from . import weights as _weights
 
@@ -43,6 +44,11 @@ MIN_RELATIVE_WIDTH = 1e-9  # std or uniform width, relative to the domain width
 MAX_SCALE = 1e100  # bound on (sum_g |w_g| / std_g + |c|) * (b - a), i.e. on |F|
 MAX_COUNT = 10**6  # samples per technique and iteration
 MAX_DEPTH = 16  # nesting of mixtures
+# Compile time and memory grow fast with the techniques (the heuristics and the alpha system
+# are N x N per sample): 3 compiled in 22 s, 10 in 71 s (2 shared cores), 100 for minutes
+# growing to 9 GB (issue 24). The renderer's cap on technique slots (MAX_ALL_SLOTS) is 16 too.
+MAX_TECHNIQUES = 16
+MEMORY_FRACTION = 0.5  # of physical memory that the empirical study's arrays may take
 _LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
 
 
@@ -281,7 +287,8 @@ def parse_problem(data: Mapping[str, Any]) -> Problem:
 
     `uniform` defaults to the whole domain; mixtures may nest. Optional top-level `name` and
     `description` are ignored. Scales are bounded so that F, the densities and the quadrature
-    cannot overflow float64: `WIDTH_RANGE`, `MIN_RELATIVE_WIDTH`, `MAX_SCALE`, `MAX_COUNT`.
+    cannot overflow float64: `WIDTH_RANGE`, `MIN_RELATIVE_WIDTH`, `MAX_SCALE`, `MAX_COUNT`; at
+    most `MAX_TECHNIQUES` techniques.
 
     **Arguments:**
     - `data`: the decoded JSON object.
@@ -325,8 +332,12 @@ def parse_problem(data: Mapping[str, Any]) -> Problem:
     if (peak + abs(constant)) * (b - a) > MAX_SCALE:
         raise ProblemError(f"integrand: too large (max |f| times the domain width exceeds "
                            f"{MAX_SCALE:g}); rescale it")
+    techniques = _list(data["techniques"], "techniques")
+    if not 1 <= len(techniques) <= MAX_TECHNIQUES:
+        raise ProblemError(f"techniques: expected 1 to {MAX_TECHNIQUES} techniques, got "
+                           f"{len(techniques)} (compile time and memory grow with their square)")
     names, densities = [], []
-    for k, technique in enumerate(_list(data["techniques"], "techniques")):
+    for k, technique in enumerate(techniques):
         where = f"techniques[{k}]"
         _fields(technique, where, ("name", "density"))
         if not isinstance(technique["name"], str) or technique["name"] in names:
@@ -658,6 +669,31 @@ def estimates(
     return out
 
 
+def repetition_bytes(counts, iterations: int) -> int:
+    """Estimated memory of one repetition in `empirical_study`: per sample, the N pdfs and
+    the N x N products of the estimators in float64 (measured: 300 bytes a sample with
+    N = 3, counts of 1000 each, 32 iterations; this gives 328)."""
+    n = len(counts)
+    return iterations * sum(counts) * 8 * (8 + 8 * n + n * n)
+
+
+def memory_budget() -> int:
+    """`MEMORY_FRACTION` of this machine's physical memory, in bytes."""
+    return int(MEMORY_FRACTION * os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+
+
+def check_memory(problem: Problem, iterations: int) -> None:
+    """Raise `ProblemError` (naming `counts`) unless one repetition of `iterations`
+    iterations fits in `memory_budget()` (the study then runs as many at once as fit)."""
+    need, budget = repetition_bytes(problem.counts, iterations), memory_budget()
+    if need > budget:
+        raise ProblemError(
+            f"counts: {sum(problem.counts)} samples per iteration ({iterations} iterations, "
+            f"{len(problem.counts)} techniques) would need about {need / 2**30:.1f} GiB per "
+            f"repetition, more than {MEMORY_FRACTION:.0%} of this machine's memory "
+            f"({budget / MEMORY_FRACTION / 2**30:.1f} GiB); use fewer samples or iterations")
+
+
 @eqx.filter_jit
 def _study_chunk(problem, keys, alpha, iterations, settings):
     x = jax.vmap(lambda key: problem.sample(key, iterations))(keys)
@@ -701,7 +737,8 @@ def empirical_study(
     iterations each and summarize their distributions.
 
     Repetition $r$ uses `jax.random.split(key, repetitions)[r]`, so results do not depend on
-    `chunk` (the number of repetitions per jitted call). Variances are scaled by `iterations`
+    `chunk` (the most repetitions per jitted call; fewer where they would not fit in
+    `memory_budget()`, see `check_memory`). Variances are scaled by `iterations`
     (per iteration, i.e. per $\sum n_i$ samples) to compare with `exact_variances`.
 
     **Arguments:**
@@ -714,18 +751,21 @@ def empirical_study(
     """
     if iterations < 2:
         raise ValueError("the study needs iterations >= 2 (independent A/b, trained)")
+    check_memory(problem, iterations)
     exact = exact_variances(problem, beta=beta, c=c) if exact is None else exact
     pilot = max(iterations // 4, 1) if pilot is None else pilot
     settings = dict(best=int(jnp.argmin(exact.technique_variance)), beta=beta, c=c)
     settings.update(pilot=pilot, update=update, ridge=ridge)
 
     alpha = exact.alpha.alpha
-    chunk = min(chunk, repetitions)
+    chunk = max(min(chunk, repetitions,
+                    memory_budget() // repetition_bytes(problem.counts, iterations)), 1)
     keys = jax.random.split(key, repetitions)
     keys = jnp.concatenate([keys, keys[: -repetitions % chunk]])  # pad to whole chunks
     parts = []
     with tqdm(total=repetitions, desc="repetitions", disable=not progress, leave=False) as bar:
         for start in range(0, repetitions, chunk):
+            interrupt.check()  # SIGINT, SIGTERM (jaxmis.interrupt): stop between chunks
             part = _study_chunk(problem, keys[start : start + chunk], alpha, iterations, settings)
             parts.append(jax.tree.map(np.asarray, part))
             bar.update(min(chunk, repetitions - start))

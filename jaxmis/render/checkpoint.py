@@ -4,7 +4,10 @@ checkpoints.
 A checkpoint holds every tile's accumulators stitched into per-image arrays, so that it does
 not depend on the tile size or the thread count, plus the non-finite histograms. `<path>` is
 the arrays (npz), `<path>.json` what must match to resume and the number of passes; both are
-written atomically."""
+written atomically, but not together: a crash between their renames leaves a new half beside
+an old one. So both halves carry the pass count and a digest of the arrays and that count,
+and resuming refuses a pair that disagrees, an edited count or array, and a file that is not
+a jaxmis checkpoint (the npz's `checkpoint` entry marks one)."""
 
 import dataclasses
 import hashlib
@@ -23,7 +26,8 @@ from .integrator import SceneArrays
 from .prepare import PreparedScene
 from .scene import Scene
 
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2  # 2: both halves carry the pass count and a digest
+MARKER = "checkpoint"  # the npz entry holding the version, pass count and digest (JSON)
 
 
 def zero_tile(strategy: Strategy, counts, tile: int, dtype):
@@ -85,30 +89,67 @@ def checkpoint_key(scene: Scene, config, prepared: PreparedScene,
         "camera_jitter": config.camera_jitter, "visibility": config.visibility}))
 
 
+def content_digest(passes: int, leaves) -> str:
+    """SHA-256 of the pass count and the arrays (dtypes, shapes, bytes)."""
+    digest = hashlib.sha256(f"{passes}".encode())
+    for a in leaves:
+        digest.update(f"{a.dtype}{a.shape}".encode())
+        digest.update(np.ascontiguousarray(a).data)
+    return digest.hexdigest()
+
+
 def write_checkpoint(path, key: dict, snapshot, layout: Layout, order) -> None:
     passes, acc, hist = snapshot
     leaves = layout.image_of(acc, order) + [np.asarray(h) for h in hist]
+    stamp = {"version": CHECKPOINT_VERSION, "passes": passes,
+             "digest": content_digest(passes, leaves)}
+    marker = np.frombuffer(json.dumps(stamp).encode(), np.uint8)
     path = Path(path)
-    with io.atomic_paths(path, path.with_name(path.name + ".json")) as (npz, meta):
+    with io.atomic_paths(path, path.with_name(path.name + ".json"), checkpoint=True) as (npz,
+                                                                                          meta):
         with open(npz, "wb") as file:
-            np.savez(file, *leaves)
-        meta.write_text(io.json_text({"version": CHECKPOINT_VERSION, "passes": passes,
-                                      "leaves": len(leaves), **key}), encoding="utf-8")
+            np.savez(io.Stream(file), *leaves, **{MARKER: marker})
+        meta.write_text(io.json_text({**stamp, **key}), encoding="utf-8")
 
 
 def read_checkpoint(path, key: dict, layout: Layout, hist):
     """`(passes, (image-wide leaves, histograms))` of the checkpoint at `path`; raises unless
-    it was written by a render with the same `key` (and holds arrays like `layout`'s and
-    `hist`)."""
+    it is a whole jaxmis checkpoint (both halves from the same write, unedited) written by a
+    render with the same `key` (and holds arrays like `layout`'s and `hist`)."""
     path = Path(path)
+    sidecar = path.with_name(path.name + ".json")
+    not_ours = ValueError(f"resume: {path} is not a jaxmis checkpoint (version "
+                          f"{CHECKPOINT_VERSION})")
     try:
-        meta = json.loads(path.with_name(path.name + ".json").read_text(encoding="utf-8"))
-        with np.load(path) as npz:
-            leaves = [npz[f"arr_{i}"] for i in range(meta["leaves"])]
-    except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile) as error:
-        raise ValueError(f"resume: cannot read the checkpoint {path}: {error}") from None
-    if meta.get("version") != CHECKPOINT_VERSION:
-        raise ValueError(f"resume: {path} is not a checkpoint of this version")
+        npz = np.load(path, allow_pickle=False)
+        if not isinstance(npz, np.lib.npyio.NpzFile):  # a .npy file
+            raise not_ours
+        with npz:
+            if MARKER not in npz.files:
+                raise not_ours
+            stamp = json.loads(npz[MARKER].tobytes())
+            leaves = [npz[f"arr_{i}"] for i in range(len(npz.files) - 1)]
+        meta = json.loads(sidecar.read_text(encoding="utf-8"))
+        if not isinstance(stamp, dict) or not isinstance(meta, dict):
+            raise TypeError("not a JSON object")
+    except (OSError, KeyError, TypeError, UnicodeDecodeError, zipfile.BadZipFile,
+            ValueError) as error:
+        if error is not_ours:
+            raise
+        raise ValueError(f"resume: {path} is not a readable jaxmis checkpoint: {error}"
+                         ) from None
+    if stamp.get("version") != CHECKPOINT_VERSION or meta.get("version") != CHECKPOINT_VERSION:
+        raise ValueError(f"resume: {path} is not a checkpoint of this version "
+                         f"({CHECKPOINT_VERSION})")
+    passes = stamp.get("passes")
+    if meta.get("passes") != passes or meta.get("digest") != stamp.get("digest"):
+        raise ValueError(f"resume: {path} and {sidecar.name} are not from the same checkpoint "
+                         f"({meta.get('passes')!r} passes in {sidecar.name}, {passes!r} in "
+                         f"{path.name}; interrupted between their renames, or edited)")
+    if (isinstance(passes, bool) or not isinstance(passes, int) or passes < 0
+            or content_digest(passes, leaves) != stamp.get("digest")):
+        raise ValueError(f"resume: {path} has been altered (its pass count or arrays do not "
+                         "match its digest)")
     differ = [k for k in key if meta.get(k) != key[k]]
     if differ:
         raise ValueError(f"resume: {path} was written by a different render ({', '.join(differ)}"
@@ -117,4 +158,4 @@ def read_checkpoint(path, key: dict, layout: Layout, hist):
     if len(leaves) != len(like) or any(a.shape != b.shape or a.dtype != b.dtype
                                        for a, b in zip(leaves, like)):
         raise ValueError(f"resume: {path} holds arrays unlike this render's")
-    return int(meta["passes"]), (leaves[:-2], tuple(jnp.asarray(h) for h in leaves[-2:]))
+    return passes, (leaves[:-2], tuple(jnp.asarray(h) for h in leaves[-2:]))

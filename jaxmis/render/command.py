@@ -150,7 +150,25 @@ def run_render(args) -> int:
         return 2
 
 
+def check_distinct_outputs(args) -> None:
+    """Raise if the checkpoint (or the resumed one) is also an output of the run: its halves
+    and the image's files would overwrite each other (resuming from the checkpoint written
+    again is fine)."""
+    outputs = {Path(args.out).resolve(): "--out"}
+    outputs[Path(f"{args.out}.json").resolve()] = "--out's sidecar"
+    outputs[Path(f"{args.out}.layers.npz").resolve()] = "--out's layers"
+    for option, path in (("--checkpoint", args.checkpoint), ("--resume", args.resume)):
+        if path is None:
+            continue
+        for half in (Path(path), Path(f"{path}.json")):
+            clash = outputs.get(half.resolve())
+            if clash is not None:
+                raise ValueError(f"{option} {path}: its file {half} is also {clash}; give it "
+                                 "another name")
+
+
 def _render(args) -> int:
+    check_distinct_outputs(args)
     options = {k: getattr(args, k) for k in STRATEGY_OPTIONS if getattr(args, k) is not None}
     foreign = [STRATEGY_OPTIONS[k] for k in options if k not in strategy_options(args.strategy)]
     if foreign:

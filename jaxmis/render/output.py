@@ -65,19 +65,20 @@ def write_render(result: RenderResult, path, metadata: dict | None = None) -> Pa
         paths.append(path.with_name(path.name + ".layers.npz"))
     text = io.json_text({**result.stats, **(metadata or {})})
     with io.atomic_paths(*paths) as tmps:
-        if suffix == ".exr":
-            header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
-            OpenEXR.File(header, exr_channels(result, result.stats["technique_slots"])).write(
-                str(tmps[0]))
-        elif suffix == ".npy":
-            with open(tmps[0], "wb") as file:  # np.save(name) would append ".npy" to ".NPY"
-                np.save(file, result.image.astype(np.float32))
-        else:
-            iio.imwrite(tmps[0], tonemap_srgb(result.image), extension=".png")
+        # through io.Stream: a full disk is an OSError with its cause, not a RuntimeError
+        with open(tmps[0], "wb") as file:
+            if suffix == ".exr":
+                header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+                OpenEXR.File(header, exr_channels(result, result.stats["technique_slots"])
+                             ).write(io.Stream(file))
+            elif suffix == ".npy":  # np.save(name) would append ".npy" to ".NPY"
+                np.save(io.Stream(file), result.image.astype(np.float32))
+            else:
+                iio.imwrite(io.Stream(file), tonemap_srgb(result.image), extension=".png")
         tmps[1].write_text(text, encoding="utf-8")
         if len(tmps) > 2:
             with open(tmps[2], "wb") as file:
-                np.savez_compressed(file, **result.layers)
+                np.savez_compressed(io.Stream(file), **result.layers)
     return path
 
 

@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm import tqdm
 
-from .. import io
+from .. import interrupt, io
 from ..checks import MAX_BETA, MAX_SEED, Choice, Flag, Integer, Optional, Real, Resolution, field
 from ..estimators import STRATEGIES, Power, Single, Strategy, make_strategy
 from ..solve import SolveStatus
@@ -212,7 +212,9 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
 
     Non-finite samples are dropped and counted per pixel (layer `nonfinite`) and by material
     and light (`stats['nonfinite_sources']`); above `config.max_nonfinite` of all samples the
-    render raises, naming the materials and lights they came from.
+    render raises, naming the materials and lights they came from. Pixels whose layers are
+    non-finite all the same (second moments overflowing) are counted per layer in
+    `stats['nonfinite_layers']` and warned of.
 
     `checkpoint` (a path): the accumulated state is written there (`.npz` plus a `.json`
     sidecar, atomically) every `checkpoint_seconds`, at the end and on an interrupt, as of
@@ -313,6 +315,7 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
                 else:
                     count = pipeline.passes_per_call
                 for res in pipeline.run(passes, count):
+                    interrupt.check()  # SIGINT, SIGTERM: stop between kernel calls
                     t, ev = res.tile, res.evaluation
                     s0 = time.perf_counter()
                     state = strategy.add_passes(counts, acc[t][0], ev.pdfs, ev.f, res.count)
@@ -404,6 +407,11 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
     warnings = []
     if bad:
         warnings.append(f"{bad} samples had non-finite values and were dropped")
+    # finite samples can still overflow a layer's second moments (radiance ~1e17 in float32)
+    stats["nonfinite_layers"] = {k: n for k, v in all_layers.items() if k != "nonfinite" and (
+        n := int(np.sum(np.any(~np.isfinite(v.reshape(len(v), -1)), axis=1))))}
+    warnings += [f"the {k} layer is non-finite in {n} pixels (overflow)"
+                 for k, n in stats["nonfinite_layers"].items()]
     if "status" in all_layers:
         stats["solve_status"] = _status_counts(all_layers["status"])
         failed = stats["solve_status"]["FAILED"]
