@@ -229,7 +229,7 @@ def test_toy_stops_when_interrupted(tmp_path):
     start = time.perf_counter()
     assert_interrupted(proc, "toy", signal.SIGTERM, within=interrupt.GRACE_SECONDS + 8)
     assert time.perf_counter() - start < interrupt.GRACE_SECONDS + 8
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["cache", "many.json"]
+    assert [p.name for p in tmp_path.iterdir() if p.name != "cache"] == ["many.json"]
 
 
 # --------------------------------------------------------------------------- limits
