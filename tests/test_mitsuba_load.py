@@ -445,10 +445,34 @@ def test_approximation_warnings(tmp_path):
         '<rfilter type="box"/>', ""))
     (tmp_path / "m.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
     with pytest.warns(SceneFileWarning) as w:
-        load_scene(p)
+        s = load_scene(p)
     msgs = [str(x.message) for x in w]
-    assert any("gaussian" in m and f"{p}:{line_of(p, 'hdrfilm')}:" in m for m in msgs)
-    assert any("face_normals" in m and f"{p}:{line_of(p, 'obj')}:" in m for m in msgs)
+    assert s.sensor.gaussian_stddev == 0.5  # no <rfilter>: Mitsuba's default, no warning
+    assert len(msgs) == 1 and "face_normals" in msgs[0] and f"{p}:{line_of(p, 'obj')}:" in msgs[0]
+
+
+@pytest.mark.parametrize("rfilter,stddev,warns", [
+    ('<rfilter type="box"/>', 0.0, False), ("", 0.5, False),
+    ('<rfilter type="gaussian"/>', 0.5, False),
+    ('<rfilter type="gaussian"><float name="stddev" value="0.3"/></rfilter>', 0.3, False),
+    ('<rfilter type="tent"/>', 0.0, True)])
+def test_reconstruction_filters(tmp_path, rfilter, stddev, warns):
+    import warnings
+
+    p = write(tmp_path, scene_xml('<shape type="cube"/>').replace('<rfilter type="box"/>',
+                                                                 rfilter))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        s = load_scene(p)
+    assert s.sensor.gaussian_stddev == stddev
+    assert [("replaced by a box" in str(w.message)) for w in caught] == ([True] if warns else [])
+    q = tmp_path / "saved.xml"
+    save_scene(s, q)
+    assert load_scene(q).sensor.gaussian_stddev == stddev
+    p = write(tmp_path, scene_xml('<shape type="cube"/>').replace(
+        '<rfilter type="box"/>', '<rfilter type="gaussian"><float name="stddev" value="0"/>'
+        "</rfilter>"))
+    _raises(p, "stddev", "stddev must lie in")
 
 
 def test_spectrum_emission_is_equal_energy(tmp_path):

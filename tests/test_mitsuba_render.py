@@ -191,3 +191,27 @@ def test_optimal_strategies_match_mitsuba(name, strategy):
         f"{name} {strategy}: image mean {jx.mean():.6g} vs Mitsuba {ref.mean():.6g} "
         f"({diff / ref.mean():+.3%}, {diff / sigma:+.1f} sigma)")
     assert_blocks_match(f"{name} {strategy}", jx, ref)
+
+
+def test_gaussian_filter_matches_mitsuba(tmp_path):
+    """Mitsuba's default `gaussian` reconstruction filter (stddev 0.5 px, radius 2 px) on the
+    32x24 box scene, against Mitsuba's filtered image: image means within MEAN_Z sigma (and
+    1 %), every 8x8 block within K sigma. The same jaxmis render with a box filter fails the block test (the filter
+    blurs the light's and the objects' edges), so the test tells the filters apart."""
+    import shutil
+
+    for name in ("box_materials.xml", "pyramid.obj"):
+        shutil.copy(SCENES / name, tmp_path / name)
+    text = (SCENES / "box_area_v3.xml").read_text()
+    assert text.count('<rfilter type="box"/>') == 1
+    path = tmp_path / "box_area_gaussian.xml"
+    path.write_text(text.replace('<rfilter type="box"/>', '<rfilter type="gaussian"/>'))
+    technique, jx_spp, mi_spp = CASES["box_area_v3.xml"]
+    jx = _jaxmis_batches(path, technique, jx_spp)
+    ref = _mitsuba_batches(path, mi_spp)
+    rel, z = jx.mean() / ref.mean() - 1, (jx.mean() - ref.mean()) / mean_sigma(jx, ref)
+    assert abs(z) < MEAN_Z and abs(rel) < 0.01, f"image mean {100 * rel:+.2f} %, z = {z:+.2f}"
+    assert_blocks_match("box_area_v3 with a gaussian filter", jx, ref)
+    box = _jaxmis_batches(SCENES / "box_area_v3.xml", technique, jx_spp)
+    with pytest.raises(AssertionError, match="block means differ"):
+        assert_blocks_match("box filter against Mitsuba's gaussian", box, ref)

@@ -127,7 +127,7 @@ def prepare(scene: Scene, config, dtype=jnp.float32) -> PreparedScene:
         lights=table.params, selection=selection, group_pmf=L.group_pmf(table, groups))
     width, height = config.resolution or (scene.sensor.width, scene.sensor.height)
     camera = PerspectiveCamera(width, height, scene.sensor.fov, scene.sensor.fov_axis,
-                               scene.sensor.to_world)
+                               scene.sensor.to_world, scene.sensor.gaussian_stddev)
     if config.intersect not in INTERSECT:
         raise ValueError(f"intersect {config.intersect!r}: expected one of {', '.join(INTERSECT)}")
     emits = prim_light[:num_tri] >= 0

@@ -73,6 +73,7 @@ class Sensor:
     width: int = 256
     height: int = 256
     spp: int = 16  # default samples per pixel
+    gaussian_stddev: float = 0.0  # Mitsuba's gaussian reconstruction filter (pixels); 0: box
 
 
 @dataclass(frozen=True)

@@ -8,8 +8,9 @@ Mitsuba 3's (also for 0.5 files, as Mitsuba 3 reads them).
 35 mm `focal_length` (default `50mm`, a diagonal fov), `to_world` (no scale).
 `principal_point_offset_*` ≠ 0 is an error. Film `hdrfilm` (`ldrfilm`: warning, jaxmis
 outputs linear radiance): `width`/`height` (default 768×576); crop windows are errors.
-`rfilter`: `box`; any other (or none: Mitsuba's default is `gaussian`) warns, jaxmis
-reconstructs with a box. Any sampler type: `sample_count` (default 4) becomes `Sensor.spp`.
+`rfilter`: `box`, or `gaussian` (`stddev`, default 0.5 pixel; also without an `rfilter`, as
+Mitsuba's default) by filter importance sampling (`geometry.camera`); any other warns and is
+replaced by a box. Any sampler type: `sample_count` (default 4) becomes `Sensor.spp`.
 
 **Shapes.** `rectangle` (`Shape.rectangle=True`), `cube`, `disk` (a 64-segment fan), `sphere`
 (`center`, `radius`, `to_world` of rotation, uniform scale and translation), `obj`/`ply`
@@ -93,6 +94,7 @@ _FILM_OUTPUT_ONLY = ("file_format", "component_format", "banner", "attach_log")
 MAX_MAGNITUDE = 1e18
 MIN_AREA = 1e-30  # of an emitter's triangles and spheres: 1 / area must be finite in float32
 MAX_SIDE = 65536  # film width and height
+GAUSSIAN_STDDEV = 0.5  # Mitsuba's gaussian filter's default, in pixels
 MAX_SPP = 2**31 - 1
 
 
@@ -560,7 +562,7 @@ def _sensor(obj: Plugin, loc: Loc, parsed: ParsedFile) -> Sensor:
         raise fail(r.prop_loc("to_world"), f"{r.what()}: position beyond {MAX_MAGNITUDE:g} "
                    "(the renderer computes in float32)")
 
-    width, height, spp = 768, 576, 4  # Mitsuba 3's defaults
+    width, height, spp, stddev = 768, 576, 4, GAUSSIAN_STDDEV  # Mitsuba 3's defaults
     film = sampler = None
     for o, lo in r.objects():
         if o.category == "film" and film is None:
@@ -569,11 +571,8 @@ def _sensor(obj: Plugin, loc: Loc, parsed: ParsedFile) -> Sensor:
             sampler = (o, lo)
         else:
             raise fail(lo, f"{r.what()}: unexpected nested {o.describe()}")
-    if film is None:
-        warn(obj.loc, f"{r.what()}: no <film>: Mitsuba's default 768x576 with a gaussian "
-                      "filter; jaxmis reconstructs with a box filter")
-    else:
-        width, height = _film(*film, parsed)
+    if film is not None:
+        width, height, stddev = _film(*film, parsed)
     if sampler is not None:
         sr = _Reader(sampler[0], parsed)
         spp = sr.int("sample_count", 4)
@@ -584,10 +583,11 @@ def _sensor(obj: Plugin, loc: Loc, parsed: ParsedFile) -> Sensor:
         sr.done()
     r.done()
     return Sensor(to_world=to_world, fov=float(fov), fov_axis=fov_axis, width=width,
-                  height=height, spp=spp)
+                  height=height, spp=spp, gaussian_stddev=stddev)
 
 
-def _film(obj: Plugin, loc: Loc, parsed: ParsedFile) -> tuple[int, int]:
+def _film(obj: Plugin, loc: Loc, parsed: ParsedFile) -> tuple[int, int, float]:
+    """Width, height and the gaussian filter's stddev (0: box)."""
     r = _Reader(obj, parsed)
     if obj.type not in ("hdrfilm", "ldrfilm"):
         raise _unsupported(obj, loc, "film", ("hdrfilm", "ldrfilm"))
@@ -611,18 +611,26 @@ def _film(obj: Plugin, loc: Loc, parsed: ParsedFile) -> tuple[int, int]:
         if o.category != "rfilter":
             raise fail(lo, f"{r.what()}: unexpected nested {o.describe()}")
         filters.append((o, lo))
-    if not filters:
-        warn(obj.loc, f"{r.what()}: no <rfilter>: Mitsuba 3 defaults to 'gaussian'; jaxmis "
-                      "reconstructs with a box filter (add <rfilter type=\"box\"/>)")
+    if len(filters) > 1:
+        raise fail(filters[1][1], f"{r.what()}: more than one <rfilter>")
+    stddev = GAUSSIAN_STDDEV  # Mitsuba's default filter: gaussian
     for o, lo in filters:
         fr = _Reader(o, parsed)
-        if o.type != "box":
+        if o.type == "box":
+            stddev = 0.0
+        elif o.type == "gaussian":
+            stddev = fr.float("stddev", GAUSSIAN_STDDEV)
+            if not 0 < stddev <= MAX_SIDE:
+                raise fail(fr.prop_loc("stddev"), f"{fr.what()}: stddev must lie in (0, "
+                                                  f"{MAX_SIDE}] pixels, got {stddev}")
+        else:
+            stddev = 0.0
             fr.ignore(*o.props)
             warn(lo, f"{o.describe()}: reconstruction filter {o.type!r} is replaced by a box "
-                     "filter")
+                     "filter (jaxmis has box and gaussian)")
         fr.done()
     r.done()
-    return width, height
+    return width, height, stddev
 
 
 def _integrator(obj: Plugin, parsed: ParsedFile):

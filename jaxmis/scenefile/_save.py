@@ -93,6 +93,14 @@ def _rectangle_to_world(shape: Shape) -> np.ndarray:
     return m
 
 
+def _rfilter(stddev: float) -> list[str]:
+    if stddev == 0:
+        return ['            <rfilter type="box"/>']
+    return ['            <rfilter type="gaussian">',
+            f'                <float name="stddev" value="{_num(stddev)}"/>',
+            "            </rfilter>"]
+
+
 def save_scene(scene: Scene, path: str | os.PathLike) -> None:
     """Write `scene` as a Mitsuba 3 XML file (version 3.0.0, snake_case).
 
@@ -122,7 +130,7 @@ def save_scene(scene: Scene, path: str | os.PathLike) -> None:
            '        <film type="hdrfilm">',
            f'            <integer name="width" value="{int(s.width)}"/>',
            f'            <integer name="height" value="{int(s.height)}"/>',
-           '            <rfilter type="box"/>',
+           *_rfilter(s.gaussian_stddev),
            "        </film>",
            "    </sensor>",
            ""]
