@@ -178,6 +178,35 @@ def test_signal_in_a_swallowing_callback_still_stops(tmp_path, capsys, monkeypat
     assert interrupt.received() is None  # the next run in this process starts clean
 
 
+STUCK = """
+import sys, time
+from jaxmis import interrupt, io
+interrupt.GRACE_SECONDS = float(sys.argv[1])
+with interrupt.interruptible("stuck"), io.atomic_paths(sys.argv[2]) as (tmp,):
+    tmp.write_text("partial")
+    print("ready", flush=True)
+    time.sleep(60)  # never checks: as a compile, the watchdog must end it
+"""
+
+
+@pytest.mark.parametrize("grace, signals", [(0.5, 1), (60.0, 2)])
+def test_watchdog_ends_a_stuck_run(tmp_path, grace, signals):
+    """A run that never reaches a check ends `grace` s after the signal, or at once at a
+    second one: one line, 143, its atomic write's temporary removed."""
+    proc = subprocess.Popen([sys.executable, "-c", STUCK, str(grace), str(tmp_path / "out")],
+                            env={**os.environ, "PYTHONPATH": str(ROOT)},
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert proc.stdout.readline() == b"ready\n"
+    assert len(list(tmp_path.iterdir())) == 1  # the temporary
+    start = time.perf_counter()
+    for _ in range(signals):
+        proc.send_signal(signal.SIGTERM)
+        time.sleep(0.2)
+    assert_interrupted(proc, "stuck", signal.SIGTERM, within=10)
+    assert time.perf_counter() - start < min(grace, 1.0) + 2.0
+    assert list(tmp_path.iterdir()) == []
+
+
 def jaxmis(*argv, cache, **kwargs):
     """`python -m jaxmis ARGV` with the compilation cache in `cache` (empty: compile)."""
     env = {**os.environ, "PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu",
@@ -217,14 +246,14 @@ def test_sigterm_during_first_compile(tmp_path, delay):
 
 
 def test_toy_stops_when_interrupted(tmp_path):
-    """`jaxmis toy` with 12 techniques (minutes of compiling), SIGTERM after 3 s: it ends
+    """`jaxmis toy` with 12 techniques (a minute of compiling), SIGTERM after 5 s: it ends
     within seconds (it used to say "interrupted" and run on for minutes)."""
     problem = tmp_path / "many.json"
     problem.write_text(json.dumps(many_techniques(12)))
     out = tmp_path / "out.json"
     proc = jaxmis("toy", problem, "--repetitions", 100, "--no-progress", "--json", out,
                   cache=tmp_path / "cache")
-    time.sleep(3)
+    time.sleep(5)
     proc.send_signal(signal.SIGTERM)
     start = time.perf_counter()
     assert_interrupted(proc, "toy", signal.SIGTERM, within=interrupt.GRACE_SECONDS + 8)
