@@ -105,8 +105,11 @@ def _exit(command: str | None, signum: int) -> None:
 
 
 def _watch(command: str | None, wakeup: socket.socket) -> None:
-    """The watchdog: a byte on `wakeup` is a signal number (0: the run has ended)."""
-    signum = wakeup.recv(1)[0]
+    """The watchdog: a byte on `wakeup` is a signal number (0: the run has ended; other
+    signals with Python handlers, as SIGALRM, are ignored)."""
+    signum = None
+    while signum not in (0, *SIGNALS):
+        signum = wakeup.recv(1)[0]
     if not signum:
         return
     _record(signum)
@@ -114,13 +117,13 @@ def _watch(command: str | None, wakeup: socket.socket) -> None:
     while True:
         wakeup.settimeout(max(deadline - time.monotonic(), 0.01) if not _saving else 0.1)
         try:
-            byte = wakeup.recv(1)
+            byte = wakeup.recv(1)[0]
         except TimeoutError:
             byte = None
-        if byte == b"\0":
+        if byte == 0:
             return
-        if byte or time.monotonic() >= deadline and not _saving:  # a second signal, or late
-            _exit(command, _signum or signum)
+        if byte in SIGNALS or byte is None and time.monotonic() >= deadline and not _saving:
+            _exit(command, _signum or signum)  # a second signal, or late
 
 
 @contextlib.contextmanager
