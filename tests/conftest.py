@@ -1,8 +1,16 @@
 import jax
 import pytest
+from hypothesis import settings
 
 # Tests run in float64 (the renderer casts to float32 where Embree needs it).
 jax.config.update("jax_enable_x64", True)
+
+# Property-based tests draw the same examples on every run and machine: derandomized, no
+# example database; hypothesis is pinned in pyproject.toml, since its example generation
+# changes between versions. Tests set their own example counts.
+settings.register_profile("jaxmis", derandomize=True, database=None, deadline=None,
+                          print_blob=True)
+settings.load_profile("jaxmis")
 
 
 @pytest.fixture

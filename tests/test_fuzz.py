@@ -1,8 +1,10 @@
 """Property-based tests of every input path: 1D problems (valid ones against scipy quadrature,
 mutated ones refused with `ProblemError` or finite), mutated scene files (a scene with finite
 numbers, or a `ValueError` naming the file) and random command-line options (accepted, or exit
-status 2 with one line). Bounded and derandomized; `--hypothesis-show-statistics` counts the
-cases."""
+status 2 with one line); some mutated scenes and options go all the way through a render of
+a tiny film (a finite image, or a one-line refusal). Bounded and derandomized, with
+hypothesis pinned (pyproject.toml, checked here) so every machine draws the same examples;
+`--hypothesis-show-statistics` counts the cases."""
 
 import copy
 import dataclasses
@@ -18,18 +20,29 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, event, given, settings
+import hypothesis
+from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 from scipy import integrate
 
 from jaxmis import toy
 from jaxmis.cli import main
+from jaxmis.estimators import STRATEGIES, strategy_options
 from jaxmis.mitsuba import SceneFileWarning, load_scene
 
+ROOT = pathlib.Path(__file__).parent.parent
 SCENES = pathlib.Path(__file__).parent / "scenes"
-TOY = pathlib.Path(__file__).parent.parent / "experiments" / "toy_far.json"
+TOY = ROOT / "experiments" / "toy_far.json"
 FUZZ = settings(derandomize=True, deadline=None, database=None,
                 suppress_health_check=[HealthCheck.too_slow])
+
+
+def test_hypothesis_is_the_pinned_version():
+    """The examples below depend on hypothesis's version: the installed one is the pin."""
+    pin = [line for line in (ROOT / "pyproject.toml").read_text().splitlines()
+           if "hypothesis==" in line]
+    assert pin and f"hypothesis=={hypothesis.__version__}" in pin[0], (
+        hypothesis.__version__, pin)
 
 # --------------------------------------------------------------------------- 1D problems
 
@@ -228,31 +241,68 @@ def _mutate(root, where, how, pick):
         el.tag = ["float", "rgb", "shape", "bsdf", "ref", "include", "emitter"][pick % 7]
 
 
+MUTATIONS = ["delete_attr", "number", "name", "duplicate_attr", "delete_element",
+             "duplicate_element", "retag"]
+
+
+def _load_mutated(folder: pathlib.Path, name, where, how, pick):
+    """The shipped scene `name` mutated, written to `folder` with the other scene files, and
+    loaded: the scene, or the loader's ValueError (checked to name a file in `folder`)."""
+    for p in SCENES.iterdir():
+        if p.is_file():
+            shutil.copy(p, folder / p.name)
+    tree = ET.parse(SCENES / name)
+    _mutate(tree.getroot(), where, how, pick)
+    tree.write(folder / name)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", SceneFileWarning)
+            return load_scene(folder / name)
+    except ValueError as error:
+        assert str(folder) in str(error), error
+        return error
+
+
 @settings(FUZZ, max_examples=600)
-@given(st.sampled_from(SCENE_FILES), st.integers(0, 10**6),
-       st.sampled_from(["delete_attr", "number", "name", "duplicate_attr", "delete_element",
-                        "duplicate_element", "retag"]), st.integers(0, 10**6))
+@given(st.sampled_from(SCENE_FILES), st.integers(0, 10**6), st.sampled_from(MUTATIONS),
+       st.integers(0, 10**6))
 def test_mutated_scene_files(name, where, how, pick):
     """A mutated shipped scene loads to a scene with finite numbers, or raises a ValueError
     naming a file of the scene."""
     with tempfile.TemporaryDirectory() as folder:
-        folder = pathlib.Path(folder)
-        for p in SCENES.iterdir():
-            shutil.copy(p, folder / p.name)
-        tree = ET.parse(SCENES / name)
-        _mutate(tree.getroot(), where, how, pick)
-        tree.write(folder / name)
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", SceneFileWarning)
-                scene = load_scene(folder / name)
-        except ValueError as error:
+        scene = _load_mutated(pathlib.Path(folder), name, where, how, pick)
+        if isinstance(scene, ValueError):
             event("refused")
-            assert str(folder) in str(error), error
             return
         event("loaded")
         numbers = np.array(list(_numbers(scene)))
         assert np.all(np.isfinite(numbers)), scene
+
+
+@settings(FUZZ, max_examples=3)
+@given(st.sampled_from(SCENE_FILES), st.integers(0, 10**6), st.sampled_from(MUTATIONS),
+       st.integers(0, 10**6))
+def test_mutated_scenes_render(name, where, how, pick):
+    """A mutated scene that loads renders (4 x 3 pixels, 2 passes, bsdf + area, the power
+    heuristic; 3 examples, each compiles its kernels) to a finite image with its stats, or is refused with a ValueError (no lights,
+    point lights only, ...): never another exception. Only loading scenes count as
+    examples (`assume`), so every example renders."""
+    from jaxmis.render.render import RenderConfig, render
+
+    with tempfile.TemporaryDirectory() as folder:
+        scene = _load_mutated(pathlib.Path(folder), name, where, how, pick)
+        assume(not isinstance(scene, ValueError))
+        config = RenderConfig(strategy="power", techniques="bsdf,area", spp=2,
+                              resolution=(4, 3), layers=True)
+        try:
+            result = render(scene, config, progress=False)
+        except ValueError as error:
+            event("render refused")
+            assert str(error), error
+            return
+    event("rendered")
+    assert result.image.shape == (3, 4, 3) and np.all(np.isfinite(result.image))
+    assert result.stats["spp"] == 2
 
 
 # --------------------------------------------------------------------------- command line
@@ -323,6 +373,51 @@ def test_render_options_fuzz(argv, tmp_path, capsys):
     _check_cli(["render", "veach", "--out", "x.npy", *argv], "jaxmis.render.command.render",
                capsys)
     assert list(tmp_path.iterdir()) == []
+
+
+# options of a real render of a tiny film: a strategy and valid values of its own options
+# and the common ones (the options test above has the junk), small counts, no time budget;
+# a combination may still be refused (spp not a multiple of the fan batch, ...)
+SMALL = st.integers(1, 3).map(str)
+STRATEGY_VALUES = {"beta": ("--beta", POSITIVE), "cutoff": ("--cutoff", st.floats(0.01, 1).map(
+    repr)), "ab": ("--ab-heuristic", st.sampled_from(["balance", "power"])),
+    "update": ("--update", SMALL), "train": ("--train-spp", SMALL),
+    "batch": ("--fan-batch", SMALL), "ridge": ("--ridge", POSITIVE)}
+COMMON_VALUES = {
+    "--techniques": st.sampled_from(["bsdf,spherical", "area,parallel", "bsdf,area,spherical"]),
+    "--light-selection": st.sampled_from(["uniform", "power", "all"]),
+    "--seed": st.integers(0, 2**63 - 1).map(str)}
+
+
+@st.composite
+def render_options(draw):
+    strategy = draw(st.sampled_from([s for s in STRATEGIES if s != "single"]))
+    table = COMMON_VALUES | dict(STRATEGY_VALUES[k] for k in strategy_options(strategy)
+                                 if k in STRATEGY_VALUES)
+    keys = draw(st.lists(st.sampled_from(sorted(table)), unique=True, max_size=3))
+    return [f"--strategy={strategy}", *(f"{k}={draw(table[k])}" for k in keys)]
+
+
+@settings(FUZZ, max_examples=3, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(argv=render_options())
+def test_render_options_render(argv, capsys):
+    """Random `jaxmis render` options on `veach` at 3 x 2 pixels and 4 passes, rendered for
+    real (3 examples, each compiles its kernels: ~5-20 s): status 0 with the image and its sidecar,
+    or status 2 with one line and no file."""
+    with tempfile.TemporaryDirectory() as folder:
+        out = pathlib.Path(folder) / "out" / "y.npy"
+        status = main(["render", "veach", "--resolution", "3x2", "--spp", "4", "--quiet",
+                       "--out", str(out), *argv])
+        err = capsys.readouterr().err.splitlines()
+        if status == 0:
+            event("rendered")
+            image = np.load(out)
+            assert image.shape == (2, 3, 3) and np.all(np.isfinite(image)), argv
+            assert (out.parent / "y.npy.json").exists()
+        else:
+            event("refused")
+            assert status == 2 and len(err) == 1 and "Traceback" not in err[0], (argv, err)
+            assert not out.parent.exists() or list(out.parent.iterdir()) == [], argv
 
 
 @settings(FUZZ, max_examples=200, suppress_health_check=[HealthCheck.function_scoped_fixture])
