@@ -411,8 +411,9 @@ def test_unsupported_materials_and_textures(tmp_path):
 
 
 def test_structural_errors(tmp_path):
-    p = write(tmp_path, scene_xml('<shape type="cube"/>', version="0.4.0"))
-    _raises(p, "<scene", "0.4.0")
+    p = write(tmp_path, scene_xml('<shape type="cube"/>', version="4.0.0"))
+    _raises(p, "<scene", "4.0.0")
+    assert load_scene(write(tmp_path, scene_xml('<shape type="cube"/>', version="0.4.0")))
     p = write(tmp_path, scene_xml('<shape type="cube">\n<float name="x" value="1" bad="2"/>'
                                   "</shape>"))
     _raises(p, 'bad="2"', "'bad'")

@@ -1,4 +1,4 @@
-"""Mitsuba scene files: `load_scene` (versions 0.5 to 3.x) and `save_scene` (3.0 XML)."""
+"""Mitsuba scene files: `load_scene` (versions 0.x to 3.x) and `save_scene` (3.0 XML)."""
 
 from ._load import load_scene as load_scene
 from ._save import save_scene as save_scene

@@ -667,7 +667,7 @@ def _integrator(obj: Plugin, parsed: ParsedFile):
 
 
 def load_scene(path: str | os.PathLike, *, overrides: dict | None = None) -> Scene:
-    """Load a Mitsuba scene file (versions 0.5 to 3.x) as a jaxmis `Scene`.
+    """Load a Mitsuba scene file (versions 0.x to 3.x, as Mitsuba 3 reads them) as a jaxmis `Scene`.
 
     **Arguments:**
 

@@ -162,8 +162,8 @@ def _parse_version(s: str, loc: Loc) -> tuple[int, int, int]:
     if not m:
         raise fail(loc, f"invalid scene version {s!r}")
     v = tuple(int(g or 0) for g in m.groups())
-    if not ((0, 5, 0) <= v < (4, 0, 0)):
-        raise fail(loc, f"scene version {s!r} is not supported (accepted: 0.5.x to 3.x)")
+    if not v < (4, 0, 0):  # Mitsuba 3 reads every older version as it reads 0.5 files
+        raise fail(loc, f"scene version {s!r} is not supported (accepted: up to 3.x)")
     return v
 
 
