@@ -25,6 +25,7 @@ import render_helpers as H
 from jaxmis import cli, interrupt, io, toy
 from jaxmis.render import bsdf as B
 from jaxmis.render import command
+from jaxmis.render import render as R
 from jaxmis.render.render import RenderConfig, render
 
 ROOT = pathlib.Path(__file__).parent.parent
@@ -176,6 +177,32 @@ def test_signal_in_a_swallowing_callback_still_stops(tmp_path, capsys, monkeypat
     assert status == 143 and err[-1] == "jaxmis toy: interrupted (SIGTERM)", err
     assert not out.exists() and list(tmp_path.iterdir()) == []
     assert interrupt.received() is None  # the next run in this process starts clean
+
+
+def test_sigterm_mid_render_checkpoints_and_resumes(tmp_path, monkeypatch):
+    """A real SIGTERM after the 2nd of 8 passes (4 tiles, one pass per kernel call): the
+    handler only records it, the loop stops at its next check, the checkpoint holds the 2
+    passes every tile finished, and resuming gives the uninterrupted render's image."""
+    config = dataclasses.replace(CK_CFG, spp=8, tile_pixels=16)
+    straight = render(H.sphere_scene(), config, progress=False)
+    ck = tmp_path / "ck.npz"
+    run = R.Pipeline.run
+
+    def signalled(self, first, count):
+        for i, res in enumerate(run(self, first, count)):
+            if i == 2 * 4 + 1:
+                os.kill(os.getpid(), signal.SIGTERM)
+            yield res
+
+    monkeypatch.setattr(R.Pipeline, "run", signalled)
+    with pytest.raises(interrupt.Interrupted), interrupt.interruptible("render"):
+        render(H.sphere_scene(), config, progress=False, checkpoint=ck,
+               checkpoint_seconds=math.inf)
+    monkeypatch.setattr(R.Pipeline, "run", run)
+    assert json.loads((tmp_path / "ck.npz.json").read_text())["passes"] == 2
+    resumed = render(H.sphere_scene(), config, progress=False, resume=ck)
+    assert resumed.stats["resumed_from_spp"] == 2
+    np.testing.assert_allclose(resumed.image, straight.image, rtol=1e-6, atol=1e-9)
 
 
 STUCK = """

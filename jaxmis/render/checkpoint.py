@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import io
+from .. import interrupt, io
 from ..estimators import Strategy
 from .integrator import SceneArrays
 from .prepare import PreparedScene
@@ -100,16 +100,17 @@ def content_digest(passes: int, leaves) -> str:
 
 def write_checkpoint(path, key: dict, snapshot, layout: Layout, order) -> None:
     passes, acc, hist = snapshot
-    leaves = layout.image_of(acc, order) + [np.asarray(h) for h in hist]
-    stamp = {"version": CHECKPOINT_VERSION, "passes": passes,
-             "digest": content_digest(passes, leaves)}
-    marker = np.frombuffer(json.dumps(stamp).encode(), np.uint8)
-    path = Path(path)
-    with io.atomic_paths(path, path.with_name(path.name + ".json"), checkpoint=True) as (npz,
-                                                                                          meta):
-        with open(npz, "wb") as file:
-            np.savez(io.Stream(file), *leaves, **{MARKER: marker})
-        meta.write_text(io.json_text({**stamp, **key}), encoding="utf-8")
+    with interrupt.saving():  # the watchdog lets it finish (waiting for queued passes too)
+        leaves = layout.image_of(acc, order) + [np.asarray(h) for h in hist]
+        stamp = {"version": CHECKPOINT_VERSION, "passes": passes,
+                 "digest": content_digest(passes, leaves)}
+        marker = np.frombuffer(json.dumps(stamp).encode(), np.uint8)
+        path = Path(path)
+        with io.atomic_paths(path, path.with_name(path.name + ".json"),
+                             checkpoint=True) as (npz, meta):
+            with open(npz, "wb") as file:
+                np.savez(io.Stream(file), *leaves, **{MARKER: marker})
+            meta.write_text(io.json_text({**stamp, **key}), encoding="utf-8")
 
 
 def read_checkpoint(path, key: dict, layout: Layout, hist):
