@@ -8,7 +8,7 @@ from .. import io
 from ..checks import argtype
 from ..cli import output_file, real
 from ..estimators import STRATEGIES, make_strategy, strategy_options
-from .integrator import TECHNIQUES
+from .integrator import TECHNIQUES, parse_technique, technique_pairs, zero_floor_problem
 from .output import check_output_path, write_render
 from .render import CONFIG_CHECKS, STRATEGY_CHECKS, RenderConfig, render
 from .scene import Scene
@@ -48,12 +48,28 @@ def _scene_param(text: str) -> tuple[str, str]:
 
 def _techniques(text: str) -> tuple[str, ...]:
     names = tuple(t.strip() for t in text.split(",") if t.strip())
-    unknown = [t for t in names if t not in TECHNIQUES]
-    if unknown or not names:
+    try:
+        if not names:
+            raise ValueError(f"no technique in {text!r}")
+        for name in names:
+            parse_technique(name)
+    except ValueError as error:
         raise argparse.ArgumentTypeError(
-            f"unknown technique(s) {unknown or text!r}; expected a comma-separated list of "
-            f"{', '.join(TECHNIQUES)}")
+            f"{str(error).removeprefix('techniques: ')}; expected a comma-separated list of "
+            f"{', '.join(TECHNIQUES)}, a light technique optionally with @uniform, @power or "
+            "@trained") from None
     return names
+
+
+def _selection_floor(text: str) -> float:
+    """`--selection-floor`: as `RenderConfig.selection_floor`; 0 is checked with the
+    techniques (`_render`)."""
+    try:
+        if float(text) == 0:
+            return 0.0
+    except ValueError:
+        pass
+    return argtype(CONFIG_CHECKS["selection_floor"])(text)
 
 
 # strategy field -> its option
@@ -79,7 +95,9 @@ def add_render_parser(subparsers) -> None:
                    "(overrides its <default>; like mitsuba -D); repeatable")
     p.add_argument("--strategy", default="power", choices=STRATEGIES)
     p.add_argument("--techniques", type=_techniques, default=("bsdf", "spherical"),
-                   help=f"comma-separated, of {', '.join(TECHNIQUES)} (default bsdf,spherical)")
+                   help=f"comma-separated, of {', '.join(TECHNIQUES)} (default bsdf,spherical); "
+                   "a light technique may carry its own light selection: area@trained, "
+                   "area@uniform, spherical@power")
     p.add_argument("--light-selection", default="uniform",
                    choices=CONFIG_CHECKS["light_selection"].values)
     # trained-selection options (None: RenderConfig's default)
@@ -88,8 +106,9 @@ def add_render_parser(subparsers) -> None:
     p.add_argument("--selection-tile", type=argtype(CONFIG_CHECKS["selection_tile"]),
                    help="trained selection: side in pixels of the tiles sharing a pmf "
                    "(default 8; 1: per pixel)")
-    p.add_argument("--selection-floor", type=argtype(CONFIG_CHECKS["selection_floor"]),
-                   help="trained selection: weight of the uniform pmf (default 0.1)")
+    p.add_argument("--selection-floor", type=_selection_floor,
+                   help="trained selection: weight of the uniform pmf (default 0.1; 0 only "
+                   "with a light technique @uniform or @power, which samples every light)")
     budget = p.add_mutually_exclusive_group()
     budget.add_argument("--spp", type=argtype(CONFIG_CHECKS["spp"]),
                         help="passes (samples per pixel; default: the scene's)")
@@ -175,9 +194,15 @@ def _render(args) -> int:
         raise ValueError(f"{', '.join(foreign)}: not an option of --strategy {args.strategy}")
     selection = {k: getattr(args, k) for k in SELECTION_OPTIONS
                  if getattr(args, k) is not None}
-    if selection and args.light_selection != "trained":
+    pairs = technique_pairs(args.techniques, args.light_selection)
+    if selection and all(sel != "trained" for _, sel in pairs):
         raise ValueError(f"{', '.join(SELECTION_OPTIONS[k] for k in selection)}: only with "
-                         "--light-selection trained")
+                         "--light-selection trained or a technique @trained")
+    problem = (zero_floor_problem(args.techniques, args.light_selection)
+               if selection.get("selection_floor") == 0 else None)
+    if problem:
+        raise ValueError(f"argument --selection-floor: expected "
+                         f"{CONFIG_CHECKS['selection_floor'].expected}, got '0' ({problem})")
     config = RenderConfig(
         strategy=make_strategy(args.strategy, **options), techniques=args.techniques,
         light_selection=args.light_selection, spp=args.spp, time_budget=args.time_budget,

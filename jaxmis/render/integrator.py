@@ -14,8 +14,9 @@ from the tracer's `t` instead, which is cheaper):
 
 Technique densities follow the first-hit convention of pbrt and Mitsuba: a light technique's
 density at a direction is that of the light the direction reaches (for light samples: the
-sampled light; for BSDF samples: the emitter the ray hits), times its selection probability
-(scene-wide, or the sample's pixel's under a trained selection). Shading uses the geometric
+sampled light; for BSDF samples: the emitter the ray hits), times its probability under the
+technique's own light selection (scene-wide, or the sample's pixel's under a trained
+selection), whichever technique drew the sample. Shading uses the geometric
 normal (flat shading).
 """
 
@@ -44,62 +45,154 @@ RANDOMS_PER_SLOT = 3
 MAX_ALL_SLOTS = 16
 
 
+#: the light selections a light technique can carry as a suffix (`area@trained`)
+SELECTION_SUFFIXES = ("uniform", "power", "trained")
+#: selections under which a light technique samples every light that can contribute (a
+#: light of zero power emits nothing), so that a trained pmf may give lights probability 0
+COVERING_SELECTIONS = ("uniform", "power")
+
+
+def parse_technique(text: str) -> tuple[str, str | None]:
+    """`'area@trained'` -> `('area', 'trained')`, `'bsdf'` -> `('bsdf', None)`: a sampling
+    method and the light selection it carries (None: the render's `light_selection`)."""
+    method, at, suffix = str(text).strip().partition("@")
+    if method not in TECHNIQUES:
+        raise ValueError(f"techniques: unknown technique {text!r}; expected one of "
+                         f"{', '.join(TECHNIQUES)}")
+    if not at:
+        return method, None
+    if method == BSDF:
+        raise ValueError(f"techniques: {text!r}: bsdf selects no light, so it takes no "
+                         "@selection suffix")
+    if suffix not in SELECTION_SUFFIXES:
+        raise ValueError(f"techniques: {text!r}: unknown light selection @{suffix}; expected "
+                         f"{', '.join('@' + s for s in SELECTION_SUFFIXES)}")
+    return method, suffix
+
+
+def technique_pairs(names, light_selection: str) -> tuple[tuple[str, str | None], ...]:
+    """Each technique as `(method, selection)` (selection None for bsdf), unsuffixed light
+    techniques taking `light_selection`; raises on unknown names, repeated pairs and a
+    suffix mixed with light selection 'all'."""
+    if isinstance(names, str):
+        raise ValueError(f"techniques: expected a sequence of technique names, got the string "
+                         f"{names!r}")
+    names = tuple(names)
+    if not names:
+        raise ValueError(f"techniques: none given; expected some of {', '.join(TECHNIQUES)}")
+    if light_selection not in LIGHT_SELECTIONS:
+        raise ValueError(f"light selection {light_selection!r}: expected one of "
+                         f"{', '.join(LIGHT_SELECTIONS)}")
+    unknown = [t for t in names if str(t).strip().partition("@")[0] not in TECHNIQUES]
+    if unknown:
+        raise ValueError(f"techniques: unknown {unknown}; expected some of "
+                         f"{', '.join(TECHNIQUES)}, a light technique optionally with "
+                         f"{', '.join('@' + s for s in SELECTION_SUFFIXES)}")
+    parsed = [parse_technique(t) for t in names]
+    suffixed = [t for t, (_, sel) in zip(names, parsed) if sel is not None]
+    if light_selection == "all" and suffixed:
+        raise ValueError(f"techniques: {', '.join(suffixed)}: a per-technique light selection "
+                         "cannot be mixed with light selection 'all' (one technique slot per "
+                         "light); use 'uniform', 'power' or 'trained' for the unsuffixed "
+                         "techniques")
+    pairs = tuple((m, None if m == BSDF else sel or light_selection) for m, sel in parsed)
+    seen = {}
+    for text, pair in zip(names, pairs):
+        if pair in seen:
+            raise ValueError(f"techniques: each technique at most once, got {seen[pair]!r} and "
+                             f"{text!r} (both {pair[0]}"
+                             + (f" with {pair[1]} selection)" if pair[1] else ")"))
+        seen[pair] = text
+    return pairs
+
+
+def covering_technique(names, light_selection: str) -> str | None:
+    """The first technique of `names` that samples every light with a density > 0 wherever
+    the light can contribute (a light technique with uniform or power selection), or None.
+    A trained selection may give lights probability 0 (floor 0) only next to one: elsewhere
+    no technique would sample those lights and the estimate would miss their light. (BSDF
+    sampling does not count: a glossy lobe, or a light behind the shading point's other
+    techniques' reach, can leave parts of a light at density 0.)"""
+    for text, (method, sel) in zip(names, technique_pairs(names, light_selection)):
+        if method != BSDF and sel in COVERING_SELECTIONS:
+            return str(text).strip()
+    return None
+
+
+def zero_floor_problem(names, light_selection: str) -> str | None:
+    """Why a trained selection of floor 0 is not allowed with these techniques, or None
+    where it is (a trained technique next to a `covering_technique`)."""
+    if all(sel != "trained" for _, sel in technique_pairs(names, light_selection)):
+        return ("a floor of 0 applies only to a trained selection (a technique @trained or "
+                "light selection 'trained') next to a light technique of uniform or power "
+                "selection")
+    if covering_technique(names, light_selection) is None:
+        return ("0 only next to a light technique of uniform or power selection, which samples "
+                "every light (e.g. techniques area@trained,area@uniform); else lights of trained "
+                "probability 0 would be sampled by no technique and the estimate biased")
+    return None
+
+
 @dataclasses.dataclass(frozen=True)
 class TechniqueSet:
     """The sampling techniques of one render, one sample of each per pass.
 
-    `names[i]` is 'bsdf' or a light technique; `lights[i]` is the light group (emitting shape)
-    a technique is bound to under light selection 'all' (one technique per group), else None
-    (the light is picked by the selection pmf). `groups[g]` is the range `(start, stop)` of
-    the lights of group `g` (a mesh emitter is one light per triangle; a bound slot picks
-    one of its group's lights by `SceneArrays.group_pmf`).
+    `names[i]` is slot `i`'s sampling method, 'bsdf' or a light technique; `lights[i]` is
+    the light group (emitting shape) a technique is bound to under light selection 'all' (one
+    technique per group), else None. A light slot that is not bound picks its light by the
+    selection pmf `SceneArrays.selection[selections[i]]`; `pmfs[g]` names the selection of
+    pmf `g` ('uniform', 'power' or 'trained'), one per selection the set uses. `groups[g]`
+    is the range `(start, stop)` of the lights of group `g` (a mesh emitter is one light per
+    triangle; a bound slot picks one of its group's lights by `SceneArrays.group_pmf`).
+    `spelled[i]`: the technique as given (`area@trained`), for labels.
     """
 
     names: tuple[str, ...]
     lights: tuple[int | None, ...]
     light_kinds: tuple[int, ...]  # kind code of every light of the scene
     groups: tuple[tuple[int, int], ...]
+    selections: tuple[int | None, ...]  # per slot: its pmf in `pmfs` (None: bsdf or bound)
+    pmfs: tuple[str, ...]
+    spelled: tuple[str, ...]
 
     @staticmethod
     def build(names, light_selection: str, light_kinds, groups=None) -> "TechniqueSet":
-        """`groups`: light index ranges `(start, stop)` covering the lights in order
-        (default: one group per light)."""
-        names = tuple(names)
-        unknown = [t for t in names if t not in TECHNIQUES]
-        if unknown or not names:
-            raise ValueError(f"techniques: unknown {unknown or names}; expected some of "
-                             f"{', '.join(TECHNIQUES)}")
-        if len(set(names)) != len(names):
-            raise ValueError(f"techniques: each technique at most once, got {names}")
-        if light_selection not in LIGHT_SELECTIONS:
-            raise ValueError(f"light selection {light_selection!r}: expected one of "
-                             f"{', '.join(LIGHT_SELECTIONS)}")
+        """`names`: techniques, a light technique optionally with its light selection
+        (`area@trained`; see `technique_pairs`); `groups`: light index ranges `(start,
+        stop)` covering the lights in order (default: one group per light)."""
+        pairs = technique_pairs(names, light_selection)
+        spelled = tuple(str(t).strip() for t in names)
         num_lights = len(light_kinds)
         groups = (tuple((i, i + 1) for i in range(num_lights)) if groups is None
                   else tuple((int(a), int(b)) for a, b in groups))
         if light_selection == "all":
-            light_techniques = sum(t != BSDF for t in names)
-            total = len(names) + light_techniques * (len(groups) - 1)
+            light_techniques = sum(m != BSDF for m, _ in pairs)
+            total = len(pairs) + light_techniques * (len(groups) - 1)
             if total > MAX_ALL_SLOTS:
                 raise ValueError(
                     f"light selection 'all' would make {total} technique slots "
                     f"({light_techniques} light technique(s) x {len(groups)} lights"
-                    f"{' + bsdf' if BSDF in names else ''}; at most {MAX_ALL_SLOTS}); use "
-                    "'uniform' or 'power'")
-        slots, bound = [], []
-        for t in names:
-            if t != BSDF and light_selection == "all":
-                slots += [t] * len(groups)
+                    f"{' + bsdf' if (BSDF, None) in pairs else ''}; at most {MAX_ALL_SLOTS}); "
+                    "use 'uniform' or 'power'")
+        pmfs = tuple(dict.fromkeys(sel for m, sel in pairs if m != BSDF and sel != "all"))
+        slots, bound, selections, labels = [], [], [], []
+        for (method, sel), text in zip(pairs, spelled):
+            if sel == "all":
+                slots += [method] * len(groups)
                 bound += list(range(len(groups)))
+                selections += [None] * len(groups)
+                labels += [text] * len(groups)
             else:
-                slots.append(t)
+                slots.append(method)
                 bound.append(None)
+                selections.append(None if sel is None else pmfs.index(sel))
+                labels.append(text)
         return TechniqueSet(tuple(slots), tuple(bound), tuple(int(k) for k in light_kinds),
-                            groups)
+                            groups, tuple(selections), pmfs, tuple(labels))
 
     @property
     def labels(self) -> tuple[str, ...]:
-        return tuple(n if b is None else f"{n}[{b}]" for n, b in zip(self.names, self.lights))
+        return tuple(t if b is None else f"{t}[{b}]" for t, b in zip(self.spelled, self.lights))
 
     def __len__(self) -> int:
         return len(self.names)
@@ -116,7 +209,9 @@ class SceneArrays(NamedTuple):
     prim_light: Array  # [F + S] int, -1 for non-emitters
     materials: B.MaterialParams  # [M]
     lights: L.LightParams  # [L]
-    selection: Array  # [L] light-selection pmf, or [P, L] one per pixel (trained selection)
+    # one light-selection pmf per `TechniqueSet.pmfs`: `[L]`, or `[P, L]` one per pixel
+    # (trained selection)
+    selection: tuple[Array, ...]
     group_pmf: Array  # [L] pmf of each light within its group (`TechniqueSet.groups`), by area
 
 
@@ -351,7 +446,7 @@ def shade(scene: SceneArrays, techniques: TechniqueSet, origins: Vec3, dirs: Vec
     camera hits, if known (as in `evaluate`: cheaper, not differentiable in the geometry).
     `split_materials`: run the microfacet BSDF code on the samples on microfacet materials
     only (`MaterialSplit`, from `SPLIT_MIN_SAMPLES` samples on), here and in `evaluate`."""
-    if scene.selection.ndim == 2 and pixel is None:
+    if any(pmf.ndim == 2 for pmf in scene.selection) and pixel is None:
         raise ValueError("shade: a per-pixel selection pmf needs the samples' pixels")
     valid, x, n = materialize(_surface, scene, prim, origins, dirs, hit_t)
     w_cam = V.neg(dirs)
@@ -380,8 +475,9 @@ def shade(scene: SceneArrays, techniques: TechniqueSet, origins: Vec3, dirs: Vec
             oks.append(functools.reduce(jnp.logical_and, [valid, *map(jnp.isfinite, wo)]))
             continue
         if bound is None:
-            idx = (L.select_light(scene.selection, u0)[0] if scene.selection.ndim == 1
-                   else L.select_light_rows(scene.selection[pixel], u0))
+            pmf = scene.selection[techniques.selections[s]]
+            idx = (L.select_light(pmf, u0)[0] if pmf.ndim == 1
+                   else L.select_light_rows(pmf[pixel], u0))
             # gathered parameters: sampling every light and selecting costs more here
             ls = L.sample(name, _gather_lights(scene, idx), x, n, u1, u2)
         else:
@@ -474,11 +570,12 @@ def evaluate(scene: SceneArrays, techniques: TechniqueSet, sh: Shading, hit_prim
         keep = sh.ok[s] & sh.valid & ((p_bsdf > 0) if name == BSDF else True)
         fs.append(RGB(*(jnp.where(keep, c, 0.0) for c in V.rgb_mul(radiance, value))))
         # first hit: a light technique's density is that of the light `light` times its
-        # probability under the slot's selection; the density is shared by the slots of
-        # one technique (one per group under 'all')
+        # probability under the technique's own selection; the density is shared by the
+        # slots of one sampling method (one per group under 'all', one per selection)
         densities, row = {}, []
         at = jnp.maximum(light, 0)
-        for name_j, bound_j in zip(techniques.names, techniques.lights):
+        for name_j, bound_j, pmf_j in zip(techniques.names, techniques.lights,
+                                          techniques.selections):
             if name_j == BSDF:
                 row.append(jnp.where(keep, p_bsdf, 0.0))
                 continue
@@ -487,8 +584,8 @@ def evaluate(scene: SceneArrays, techniques: TechniqueSet, sh: Shading, hit_prim
                     scene, techniques, light,
                     lambda params: L.pdf(name_j, params, sh.x, sh.n, w, y)), light, w, y)
             if bound_j is None:
-                weight = (V.take(scene.selection, at) if scene.selection.ndim == 1
-                          else scene.selection[sh.pixel, at])
+                pmf = scene.selection[pmf_j]
+                weight = V.take(pmf, at) if pmf.ndim == 1 else pmf[sh.pixel, at]
             else:
                 start, stop = techniques.groups[bound_j]
                 weight = jnp.where((light >= start) & (light < stop),

@@ -115,8 +115,9 @@ def prepare(scene: Scene, config, dtype=jnp.float32) -> PreparedScene:
     if "parallel" in techniques.names and spheres and any(s.emitter for s in spheres):
         raise ValueError("technique 'parallel' does not apply to sphere lights (it projects "
                          "polygonal lights only); use 'spherical' or 'area' for this scene")
-    selection = L.selection_pmf(table, "power" if config.light_selection == "power"
-                                else "uniform")  # 'trained' trains with uniform selection
+    # one pmf per selection of the set ('trained' trains with uniform selection)
+    selection = tuple(L.selection_pmf(table, "power" if kind == "power" else "uniform")
+                      for kind in techniques.pmfs)
     mesh_v = merged.vertices if merged is not None else np.zeros((0, 3))
     mesh_f = merged.faces if merged is not None else np.zeros((0, 3), np.int32)
     arrays = SceneArrays(

@@ -9,6 +9,7 @@ checkpoints live in `checkpoint`, the fixed-intersection gradient API in `gradie
 """
 
 import dataclasses
+import numbers
 import os
 import time
 from typing import NamedTuple
@@ -31,7 +32,7 @@ from .checkpoint import (
     zero_tile,
 )
 from .gradient import fixed_intersection_estimate
-from .integrator import LIGHT_SELECTIONS
+from .integrator import LIGHT_SELECTIONS, zero_floor_problem
 from .passes import Pipeline, trace_pass
 from .prepare import INTERSECT, PreparedScene, prepare
 from .scene import Scene
@@ -85,9 +86,13 @@ class RenderConfig:
     (seconds) renders passes until the budget is spent (equal-time comparisons; the final
     solve counts inside the budget) instead.
 
-    `light_selection='trained'` learns a selection pmf per tile of `selection_tile` ×
-    `selection_tile` pixels from `selection_training` discarded passes, mixed with the
-    uniform pmf by `selection_floor` (see `jaxmis.render.selection`).
+    `techniques`: 'bsdf' and light techniques, each light technique with the render's
+    `light_selection` or its own after a suffix: `('bsdf', 'area@trained', 'area@uniform')`
+    (`@uniform`, `@power`, `@trained`; one method may appear with several selections).
+    A trained selection learns a pmf per tile of `selection_tile` × `selection_tile`
+    pixels from `selection_training` discarded passes, mixed with the uniform pmf by
+    `selection_floor` (0 only next to a light technique of uniform or power selection,
+    which samples every light; see `jaxmis.render.selection`).
 
     Diagnostics (they change the integrand, not only its estimate; both default to on):
 
@@ -132,8 +137,11 @@ def check_config(config: RenderConfig) -> dict:
     expected), normalized: a strategy name becomes the strategy, a technique string is split
     on commas, numbers become Python `int`/`float`, a resolution a tuple. (Technique names are
     checked with the scene's lights, by `TechniqueSet.build`.)"""
+    floor = config.selection_floor  # 0: allowed with some technique sets (below)
+    zero_floor = isinstance(floor, numbers.Real) and not isinstance(floor, bool) and floor == 0
     values = {name: field(name, getattr(config, name), check)
-              for name, check in CONFIG_CHECKS.items()}
+              for name, check in CONFIG_CHECKS.items()
+              if not (zero_floor and name == "selection_floor")}
     strategy = config.strategy
     if isinstance(strategy, str):
         strategy = make_strategy(strategy)
@@ -154,6 +162,12 @@ def check_config(config: RenderConfig) -> dict:
     if not techniques or not all(isinstance(t, str) and t for t in techniques):
         raise ValueError(f"techniques: expected technique names (a tuple, or a comma-separated "
                          f"string), got {config.techniques!r}")
+    if zero_floor:
+        problem = zero_floor_problem(techniques, values["light_selection"])
+        if problem:
+            raise ValueError(f"selection_floor: expected {CONFIG_CHECKS['selection_floor'].expected}"
+                             f", got {floor!r} ({problem})")
+        values["selection_floor"] = 0.0
     if values["spp"] is not None and values["time_budget"] is not None:
         raise ValueError("give spp or time_budget, not both")
     if values["spp"] is not None:
@@ -236,8 +250,8 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
     cam = prepared.camera
     pixels_total = cam.num_pixels
     dtype = prepared.arrays.radii.dtype
-    trained = config.light_selection == "trained"
-    if trained:
+    trained = "trained" in tech.pmfs
+    if trained or config.light_selection == "trained":
         check_trainable(prepared)
     _check_memory(pixels_total, strategy, counts, config.layers, dtype,
                   len(tech.light_kinds) if trained else 0)
@@ -247,12 +261,14 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
                                    tile=config.selection_tile, floor=config.selection_floor,
                                    seed=config.seed, chunk_pixels=config.tile_pixels,
                                    devices=config.devices)
-        arrays = arrays._replace(selection=jnp.asarray(training.pmf, dtype))
+        pmf = jnp.asarray(training.pmf, dtype)
+        arrays = arrays._replace(selection=tuple(
+            pmf if kind == "trained" else p for kind, p in zip(tech.pmfs, arrays.selection)))
     training_seconds = training.stats["seconds"] if trained else 0.0
     key = checkpoint_key(scene, config, prepared, arrays)
     layout = Layout.of(strategy, counts, dtype, pixels_total)
     hist = (jnp.zeros(len(prepared.material_names), jnp.int32),
-            jnp.zeros(len(prepared.arrays.selection), jnp.int32))
+            jnp.zeros(len(tech.light_kinds), jnp.int32))
     start_passes, loaded = 0, None
     if resume is not None:
         start_passes, loaded = read_checkpoint(resume, key, layout, hist)
