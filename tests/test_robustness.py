@@ -7,6 +7,7 @@ line in subprocesses and send it real signals.
 """
 
 import dataclasses
+import errno
 import gc
 import json
 import math
@@ -368,6 +369,20 @@ def test_render_to_full_disk(full_disk, capsys, monkeypatch, suffix):
     assert (status, err) == (2, [f"jaxmis render: cannot write {out}: No space left on "
                                  "device"])
     assert [p.name for p in full_disk.iterdir()] == ["filler"]
+
+
+def test_render_enospc_injected(tmp_path, capsys, monkeypatch):
+    """The same without root: every write through `io.Stream` fails with ENOSPC."""
+    def full(self, data):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(command, "load_any_scene", lambda *args: H.sphere_scene())
+    monkeypatch.setattr(io.Stream, "write", full)
+    out = tmp_path / "x.exr"
+    status, err = cli_run(capsys, ["render", "sphere", "--spp", "1", "--quiet", "--out", out])
+    assert (status, err) == (2, [f"jaxmis render: cannot write {out}: No space left on "
+                                 "device"])
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_toy_json_to_full_disk(full_disk, capsys):
