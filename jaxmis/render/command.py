@@ -28,8 +28,14 @@ def load_any_scene(name: str, params: dict[str, str] | None = None) -> Scene:
         from ..mitsuba import load_scene
 
         return load_scene(name, overrides=params)
+    if name.lower().endswith(".pbrt"):
+        from ..scenefile.pbrt import load_pbrt
+
+        if params:
+            raise ValueError("-D: pbrt files have no parameters")
+        return load_pbrt(name).scene
     raise ValueError(f"scene {name!r}: not a built-in scene ({', '.join(BUILTIN_SCENES)}) "
-                     "and not a .xml scene file")
+                     "and not a .xml (Mitsuba) or .pbrt (pbrt-v3) scene file")
 
 
 def _output(text: str) -> Path:
