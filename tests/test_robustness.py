@@ -103,7 +103,8 @@ def test_edited_checkpoints_refused(checkpoint):
 
 
 @pytest.mark.parametrize("content, expected", [
-    (b"garbage\x00" * 100, "is not a readable jaxmis checkpoint"),
+    (b"garbage\x00" * 100, "is not a jaxmis checkpoint"),
+    (b"PK\x03\x04garbage", "is not a readable jaxmis checkpoint: "),
     ("npz", "is not a jaxmis checkpoint"),
     ("npy", "is not a jaxmis checkpoint"),
     ("bad sidecar", "is not a readable jaxmis checkpoint"),

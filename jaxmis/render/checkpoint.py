@@ -122,14 +122,15 @@ def read_checkpoint(path, key: dict, layout: Layout, hist):
     not_ours = ValueError(f"resume: {path} is not a jaxmis checkpoint (version "
                           f"{CHECKPOINT_VERSION})")
     try:
-        npz = np.load(path, allow_pickle=False)
-        if not isinstance(npz, np.lib.npyio.NpzFile):  # a .npy file
-            raise not_ours
-        with npz:
-            if MARKER not in npz.files:
+        with open(path, "rb") as file:
+            if file.read(4) != b"PK\x03\x04":  # not a zip archive, as every npz is
                 raise not_ours
-            stamp = json.loads(npz[MARKER].tobytes())
-            leaves = [npz[f"arr_{i}"] for i in range(len(npz.files) - 1)]
+            file.seek(0)
+            with np.load(file, allow_pickle=False) as npz:
+                if MARKER not in npz.files:
+                    raise not_ours
+                stamp = json.loads(npz[MARKER].tobytes())
+                leaves = [npz[f"arr_{i}"] for i in range(len(npz.files) - 1)]
         meta = json.loads(sidecar.read_text(encoding="utf-8"))
         if not isinstance(stamp, dict) or not isinstance(meta, dict):
             raise TypeError("not a JSON object")
