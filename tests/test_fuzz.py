@@ -284,8 +284,9 @@ def test_mutated_scene_files(name, where, how, pick):
        st.integers(0, 10**6))
 def test_mutated_scenes_render(name, where, how, pick):
     """A mutated scene that loads renders (4 x 3 pixels, 2 passes, bsdf + area, the power
-    heuristic; 3 examples, each compiles its kernels) to a finite image with its stats, or is refused with a ValueError (no lights,
-    point lights only, ...): never another exception. Only loading scenes count as
+    heuristic; 3 examples, each compiles its kernels) to a finite image with its stats, or
+    is refused with a ValueError (no lights, point lights only, ...): never another
+    exception. Only loading scenes count as
     examples (`assume`), so every example renders."""
     from jaxmis.render.render import RenderConfig, render
 

@@ -472,6 +472,23 @@ def test_nan_inputs(key):
 # --------------------------------------------------------------------------- command line
 
 
+def documented(heading: str) -> set[str]:
+    """The backquoted first-column names of the table after the line of docs/toy.md that
+    starts with `heading` (after any '#')."""
+    lines = (EXPERIMENTS.parent / "docs" / "toy.md").read_text().splitlines()
+    start = next(i for i, line in enumerate(lines) if line.lstrip("# ").startswith(heading))
+    names, in_table = set(), False
+    for line in lines[start + 1:]:
+        if line.startswith("|"):
+            in_table = True
+            name = line.split("|")[1].strip()
+            if name.startswith("`"):
+                names.add(name.strip("`"))
+        elif in_table:
+            break
+    return names
+
+
 def test_cli_study(tmp_path, capsys):
     """`jaxmis toy`: the JSON result, its reproducibility, and its statistics: empirical
     variances match the exact ones and the unbiased estimators' means match F."""
@@ -503,6 +520,11 @@ def test_cli_study(tmp_path, capsys):
 
     assert main(argv) == 0
     assert json.loads(out.read_text())["empirical"] == study, "not reproducible"
+    # docs/toy.md documents every key and method
+    assert documented("JSON") == set(result), documented("JSON") ^ set(result)
+    assert documented("`empirical[method]`") == set(study["balance"])
+    assert documented("`meta`") == set(result["meta"])
+    assert documented("Methods") == set(toy.METHODS)
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps(problem_data([{"kind": "gaussian", "mean": 1.0}], [1])))
     assert main(["toy", str(bad)]) == 2
