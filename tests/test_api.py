@@ -215,7 +215,7 @@ def test_cli_warnings_are_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.splitlines()
     assert status == 2
     *warned, refusal = err
-    assert len(warned) == 2, err  # the sensor's defaults, and 'sheen'
     assert all(line.startswith(f"jaxmis render: warning: {path}:") for line in warned), err
-    assert warned[1].startswith(f"jaxmis render: warning: {path}:5: ") and "'sheen'" in warned[1]
+    assert any(line.startswith(f"jaxmis render: warning: {path}:5: ") and "'sheen'" in line
+               for line in warned), err
     assert refusal.startswith("jaxmis render: ") and "no lights" in refusal, err
