@@ -13,6 +13,7 @@ import pytest
 from jaxmis.geometry.camera import PerspectiveCamera
 from jaxmis.mitsuba import SceneFileError, SceneFileWarning, save_scene
 from jaxmis.render import bsdf as B
+from jaxmis.render.render import RenderConfig
 from jaxmis.scenefile.pbrt import load_pbrt, roughness_to_alpha
 
 BOX = pathlib.Path(__file__).parent / "layouts" / "pbrt" / "box.pbrt"
@@ -23,6 +24,7 @@ def test_box_loads_with_its_include_and_integrator():
     scene = pbrt.scene
     assert pbrt.options == {"strategy": "optimal", "light_selection": "uniform",
                             "techniques": ("bsdf", "area"), "spp": 8}
+    assert RenderConfig(**pbrt.options).strategy.name == "optimal"
     assert len(scene.shapes) == 7 and (scene.sensor.width, scene.sensor.height) == (32, 24)
     white, glossy, light = scene.shapes[0], scene.shapes[3], scene.shapes[5]
     assert white.material == B.two_sided(B.diffuse((0.7, 0.68, 0.65)))
@@ -132,6 +134,8 @@ def test_roughness_to_alpha_is_pbrts_polynomial():
      'Camera "perspective"\nWorldBegin\nShape "sphere"\nWorldEnd', 1, "'BSDF' = 2"),
     ('Integrator "opti_path" "integer BSDF" 1 "string lightsamplestrategy" "spatial"\n'
      'Camera "perspective"\nWorldBegin\nShape "sphere"\nWorldEnd', 1, "'spatial'"),
+    ('Integrator "opti_path" "integer BSDF" 1 "integer spatial-SP" 1\n'
+     'Camera "perspective"\nWorldBegin\nShape "sphere"\nWorldEnd', 1, "'spatial-SP'"),
     ('Integrator "bdpt"\nCamera "perspective"\nWorldBegin\nShape "sphere"\nWorldEnd', 1,
      "'bdpt'"),
     ('Camera "perspective"\nWorldBegin\nAttributeBegin\nShape "sphere"\nWorldEnd', 3,
@@ -184,3 +188,13 @@ def test_renders_as_mitsuba_renders_its_export(tmp_path):
     rel = jx.mean() / ref.mean() - 1
     assert abs(rel) < 0.01, f"image mean {100 * rel:+.2f} %"
     mi_render.assert_blocks_match("box.pbrt", jx, ref)
+
+
+def test_per_technique_light_selection_maps_to_technique_at_selection(tmp_path):
+    p = tmp_path / "o.pbrt"
+    p.write_text('Integrator "opti_path" "integer maxdepth" 1 "string heuristic" "power"\n'
+                 '  "integer BSDF" 1 "integer uniform-Li" 1 "integer power-SP" 1\n'
+                 'Camera "perspective"\nWorldBegin\nShape "sphere"\nWorldEnd\n')
+    options = load_pbrt(p).options
+    assert options["techniques"] == ("bsdf", "area@uniform", "spherical@power")
+    assert RenderConfig(**options).techniques == options["techniques"]

@@ -27,8 +27,9 @@ Conventions (pbrt-v3, *Physically Based Rendering*, 3rd ed.):
 
 The integrator: `directlighting` and `path` with `maxdepth` 1 render as jaxmis does; the
 optimal-MIS fork's integrator (`opti_path`/`optimal_path`/...) maps `heuristic` to a strategy
-and its technique counts (`BSDF`, `Li`, `SS`, `SP`, `PP`) to techniques where jaxmis has them
-(`PbrtScene.options`); the rest is refused by name.
+and its technique counts (`BSDF`, `Li`, `SS`, `SP`, `PP`, also with their own light
+selection, `uniform-Li` → `area@uniform`) to techniques where jaxmis has them
+(`PbrtScene.options`, keyword arguments of `RenderConfig`); the rest is refused by name.
 """
 
 from __future__ import annotations
@@ -561,13 +562,17 @@ def _integrator_options(integrator) -> dict:
         n = int(p.get(name, ("integer",)))
         if n == 0:
             continue
-        if "-" in name and name.split("-")[0] != strat:
-            raise fail(p.loc_of(name), f"{what}: {name!r}: a light-selection strategy per "
-                                       "technique is not supported (one for all)")
         if n != 1:
             raise fail(p.loc_of(name), f"{what}: {name!r} = {n}: jaxmis draws one sample per "
                                        "technique and pass")
-        techniques.append(_TECHNIQUES[base])
+        technique = _TECHNIQUES[base]
+        if "-" in name:  # its own light selection: jaxmis's technique@selection
+            own = name.split("-")[0]
+            if own not in _LIGHT_STRATEGIES or base == "BSDF":
+                raise fail(p.loc_of(name), f"{what}: {name!r}: light selection {own!r} is "
+                                           f"not supported ({', '.join(_LIGHT_STRATEGIES)})")
+            technique = f"{technique}@{own}"
+        techniques.append(technique)
     if not techniques:
         raise fail(loc, f"{what}: no sampling technique (BSDF, Li, SS, SP, PP) is enabled")
     if len(set(techniques)) != len(techniques):
