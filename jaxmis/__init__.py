@@ -12,7 +12,8 @@ The renderer's short public surface (see the README's Python example):
 The library itself lives in the submodules (`jaxmis.weights`, `jaxmis.solve`,
 `jaxmis.estimators`, `jaxmis.fit`, `jaxmis.toy`, `jaxmis.geometry`, `jaxmis.render`,
 `jaxmis.mitsuba`). `jaxmis.render` is the renderer's package, so the render function is
-`render_scene` here (and `jaxmis.render.render.render` in its module). The names are loaded
+`render_scene` here (`jaxmis.render.render.render` in its module, which also renders when
+called). The names are loaded
 on first use, so `import jaxmis` (and the command line) stays light.
 """
 

@@ -140,6 +140,20 @@ def test_public_surface():
         jaxmis.nope  # noqa: B018
 
 
+def test_render_module_renders_when_called():
+    """`from jaxmis.render import render` gives the driver's module (its functions and the
+    tests' monkeypatching stay reachable); calling it renders."""
+    from jaxmis.render import render
+
+    assert render.RenderConfig is jaxmis.RenderConfig and callable(render)
+    config = jaxmis.RenderConfig(spp=1, resolution=(4, 3))
+    scene = jaxmis.load_scene("veach")
+    called = render(scene, config, progress=False)
+    np.testing.assert_array_equal(called.image,
+                                  render.render(scene, config, progress=False).image)
+    assert called.image.shape == (3, 4, 3)
+
+
 def readme_example() -> str:
     text = (ROOT / "README.md").read_text()
     section = text[text.index("## Python"):]

@@ -11,7 +11,9 @@ checkpoints live in `checkpoint`, the fixed-intersection gradient API in `gradie
 import dataclasses
 import numbers
 import os
+import sys
 import time
+import types
 from typing import NamedTuple
 
 import jax
@@ -460,3 +462,15 @@ def _add_passes(acc, increments, count):
         return jnp.sum(jnp.where(keep, a, 0), axis=0, dtype=a.dtype)
 
     return jax.tree.map(lambda a, b: a + total(b), acc, increments)
+
+
+class _CallableModule(types.ModuleType):
+    """This module, callable as its `render` function: `from jaxmis.render import render`
+    gives the module (the package's submodule of that name), and `render(scene, config)`
+    then renders, as a newcomer expects."""
+
+    def __call__(self, *args, **kwargs) -> RenderResult:
+        return render(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallableModule
