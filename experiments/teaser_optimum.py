@@ -1,0 +1,164 @@
+"""Exact per-pixel variances of the teaser's estimators for a fixed trained pmf.
+
+With area sampling, a light technique's density on light l is `q_l / A_l` (its selection
+probability over the light's area): every technique's density is constant on each light, so
+every MIS weight is too, and each estimator's variance at a shading point needs only each
+light's F_l = ∫ f dA and S_l = ∫ f² dA (Gauss–Legendre quadrature on every light, with
+Embree visibility, float64). With one sample of each technique per pass (n_i = 1):
+
+- one technique t alone: Var = Σ_l S_l A_l / q_tl − F²;
+- weights w_tl (balance, power): Var = Σ_t [Σ_l w_tl² S_l A_l / q_tl − (Σ_l w_tl F_l)²];
+- optimal: A_ik = Σ_l q_il q_kl / Σ_j q_jl, b_i = Σ_l F_l q_il / Σ_j q_jl, α = A⁺b,
+  Var° = Σ_l S_l A_l / Σ_j q_jl − αᵀb (the paper's theorem).
+
+The ratio power / optimal is then the most that any estimator of the optimal weights can
+gain over the power heuristic with these two techniques at that point; the rest of a
+render's error (within-light variation of f, the pixel footprint) no weighting removes.
+Points: the camera rays through the centres of `--pixels` random lit pixels of the study's
+film; the pmf: `train_selection` with the study's settings and seed 0 (the pmf of the seed-0
+renders).
+
+Writes `<out>/optimum.json`. Usage: python experiments/teaser_optimum.py [--pixels 16]
+"""
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+from teaser_scene import teaser_hall
+
+from jaxmis import io as jio
+from jaxmis.render.render import RenderConfig, prepare
+from jaxmis.render.selection import train_selection
+
+ROOT = Path(__file__).resolve().parents[1]
+NODES = 24  # Gauss-Legendre nodes per side of each light
+
+
+def light_integrals(tracer, x, n, rho, lights):
+    """`(F [L, 3], S [L, 3], A [L])` at point `x` (normal `n`, diffuse albedo `rho`)."""
+    g, w = np.polynomial.legendre.leggauss(NODES)
+    g, w = (g + 1) / 2, w / 2
+    uu, vv = (a.ravel() for a in np.meshgrid(g, g, indexing="ij"))
+    ww = np.outer(w, w).ravel()
+    F, S, A = [], [], []
+    for p0, e1, e2, nl, radiance in lights:  # nl: the emitting side's unit normal
+        y = p0 + uu[:, None] * e1 + vv[:, None] * e2
+        area = np.linalg.norm(np.cross(e1, e2))
+        d = y - x
+        dist = np.linalg.norm(d, axis=1)
+        wdir = d / dist[:, None]
+        cos_x = np.maximum(wdir @ n, 0.0)
+        cos_l = np.maximum(-(wdir @ nl), 0.0)
+        origin = x + tracer.epsilon * n
+        to = y - origin
+        reach = np.linalg.norm(to, axis=1)
+        seen = ~tracer.triangles_occluded(
+            np.repeat(origin[None], len(y), 0).astype(np.float32),
+            (to / reach[:, None]).astype(np.float32),
+            (reach - 2 * tracer.epsilon).astype(np.float32))
+        f = (radiance[None] * rho[None] / np.pi
+             * (cos_x * cos_l / dist**2 * seen)[:, None])  # [N, 3], area measure
+        F.append(area * (ww[:, None] * f).sum(0))
+        S.append(area * (ww[:, None] * f**2).sum(0))
+        A.append(area)
+    return np.array(F), np.array(S), np.array(A)
+
+
+def variances(F, S, A, q):
+    """Per-pass variances [3] of each estimator; `q` [T, L] the techniques' pmfs."""
+    total = F.sum(0)
+    qs = q.sum(0)
+    out = {}
+    for t in range(len(q)):
+        ok = q[t] > 0
+        out[f"alone {t}"] = (S[ok] * (A[ok] / q[t, ok])[:, None]).sum(0) - total**2
+        if np.any(~ok & np.any(F > 0, 1)):
+            out[f"alone {t}"] = np.full(3, np.inf)  # biased: lights it never samples
+    for name, beta in (("balance", 1.0), ("power", 2.0)):
+        wts = q**beta / np.maximum((q**beta).sum(0), 1e-300)
+        var = np.zeros(3)
+        for t in range(len(q)):
+            ok = q[t] > 0
+            var += ((wts[t, ok] ** 2 * A[ok] / q[t, ok])[:, None] * S[ok]).sum(0) \
+                - ((wts[t][:, None] * F).sum(0)) ** 2
+        out[name] = var
+    a_mat = (q[:, None, :] * q[None, :, :] / qs).sum(-1)
+    b = (F[None] * (q / qs)[..., None]).sum(1)  # [T, 3]
+    alpha = np.linalg.lstsq(a_mat, b, rcond=None)[0]
+    out["optimal"] = (S * (A / qs)[:, None]).sum(0) - (alpha * b).sum(0)
+    return out, alpha, total
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--pixels", type=int, default=16)
+    parser.add_argument("--resolution", default="256x256")
+    parser.add_argument("--tile", type=int, default=4)
+    parser.add_argument("--training", type=int, default=8)
+    parser.add_argument("--out", type=Path, default=ROOT / "results" / "teaser")
+    args = parser.parse_args()
+    width, height = (int(v) for v in args.resolution.split("x"))
+    scene = teaser_hall(width, height)
+    config = RenderConfig(techniques=("area@trained", "area@uniform"), selection_floor=0.0,
+                          selection_tile=args.tile, selection_training=args.training)
+    prepared = prepare(scene, config)
+    pmf = train_selection(prepared, passes=args.training, tile=args.tile, floor=0.0, seed=0,
+                          chunk_pixels=1 << 16).pmf
+    meshes = [s for s in scene.shapes if s.mesh is not None]
+    source = np.concatenate([np.full(len(s.mesh.faces), k) for k, s in enumerate(meshes)])
+    first_face = np.cumsum([0] + [len(s.mesh.faces) for s in meshes])
+    lights = []
+    for s in meshes:
+        if s.emitter is not None:
+            v = s.mesh.vertices
+            a, b, c = v[s.mesh.faces[0]]
+            nl = np.cross(b - a, c - a)
+            lights.append((v[0], v[1] - v[0], v[3] - v[0], nl / np.linalg.norm(nl),
+                           np.asarray(s.emitter.radiance)))
+    num_lights = len(lights)
+    cam = prepared.camera
+    rng = np.random.default_rng(1)
+    rows = []
+    tracer = prepared.tracer
+    while len(rows) < args.pixels:
+        pixel = int(rng.integers(0, width * height))
+        o, d = (np.asarray(a, np.float64) for a in cam.generate_rays(
+            np.array([pixel]), np.full((1, 2), 0.5)))
+        hit = tracer.closest_hit(o.astype(np.float32), d.astype(np.float32))
+        prim = int(hit.prim[0])
+        if prim < 0 or meshes[source[prim]].emitter is not None:
+            continue
+        shape = meshes[source[prim]]
+        x = o[0] + float(hit.t[0]) * d[0]
+        tri = shape.mesh.vertices[shape.mesh.faces[prim - first_face[source[prim]]]]
+        n = np.cross(tri[1] - tri[0], tri[2] - tri[0])
+        n = n / np.linalg.norm(n)
+        if n @ d[0] > 0:
+            n = -n
+        F, S, A = light_integrals(tracer, x, n, np.asarray(shape.material.reflectance), lights)
+        if not np.all(F.sum(0) > 0):
+            continue
+        q = np.stack([pmf[pixel], np.full(num_lights, 1.0 / num_lights)])
+        var, alpha, total = variances(F, S, A, q)
+        rel = {k: float(np.mean(v / total**2)) for k, v in var.items()}
+        rows.append({"pixel": pixel, "shape": shape.name, "F": total.tolist(),
+                     "relative_variance": rel,
+                     "power_over_optimal": rel["power"] / rel["optimal"],
+                     "balance_over_optimal": rel["balance"] / rel["optimal"],
+                     "alpha_over_F": (alpha / total).mean(1).tolist(),
+                     "trained_zero_lights_lit": int(np.sum((pmf[pixel] == 0)
+                                                           & np.any(F > 0, 1)))})
+    ratios = np.array([r["power_over_optimal"] for r in rows])
+    summary = {"pixels": len(rows), "power_over_optimal": {
+        "mean": float(ratios.mean()), "median": float(np.median(ratios)),
+        "min": float(ratios.min()), "max": float(ratios.max()),
+        "pooled": float(sum(r["relative_variance"]["power"] for r in rows)
+                        / sum(r["relative_variance"]["optimal"] for r in rows))},
+        "settings": vars(args) | {"out": str(args.out)}, "rows": rows}
+    jio.write_json(args.out / "optimum.json", summary)
+    print(summary["power_over_optimal"])
+
+
+if __name__ == "__main__":
+    main()
