@@ -231,7 +231,11 @@ def compare_with_mitsuba(path, scene):
     assert cam.x_fov == pytest.approx(float(sp["x_fov"]), rel=1e-5)
     assert [scene.sensor.width, scene.sensor.height] == list(sensor.film().size())
     assert scene.sensor.spp == sensor.sampler().sample_count()
-    assert "BoxFilter" in str(sensor.film().rfilter())
+    rfilter = str(sensor.film().rfilter())
+    if scene.sensor.gaussian_stddev == 0:
+        assert "BoxFilter" in rfilter
+    else:
+        assert f"GaussianFilter[stddev={scene.sensor.gaussian_stddev:.2f}" in rfilter
 
     ours = {s.name: s for s in scene.shapes}
     theirs = {s.id(): s for s in ref.shapes()}

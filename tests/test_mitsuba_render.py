@@ -215,3 +215,16 @@ def test_gaussian_filter_matches_mitsuba(tmp_path):
     box = _jaxmis_batches(SCENES / "box_area_v3.xml", technique, jx_spp)
     with pytest.raises(AssertionError, match="block means differ"):
         assert_blocks_match("box filter against Mitsuba's gaussian", box, ref)
+
+
+def test_layered_scene_renders_as_mitsuba():
+    """The small version of Mitsuba's published layouts (tests/layouts/layered: includes in
+    a subfolder, meshes named relative to the main file, a <path> folder, a forward-referenced
+    emitter, a spectral reflectance, the default gaussian filter) rendered by both: image
+    means within MEAN_Z sigma and 1 %, every 8x8 block within K sigma."""
+    path = pathlib.Path(__file__).parent / "layouts" / "layered" / "main.xml"
+    jx = _jaxmis_batches(path, "area", 128)
+    ref = _mitsuba_batches(path, 512)
+    rel, z = jx.mean() / ref.mean() - 1, (jx.mean() - ref.mean()) / mean_sigma(jx, ref)
+    assert abs(z) < MEAN_Z and abs(rel) < 0.01, f"image mean {100 * rel:+.2f} %, z = {z:+.2f}"
+    assert_blocks_match("layered", jx, ref)

@@ -5,7 +5,8 @@
     (meshes/; include/meshes/ holds decoys of the same names that Mitsuba does not read);
     <path> adds library/, searched before this folder (block.obj here is a decoy); the area
     emitter is declared after the includes and referenced by id from inside them; $spp and
-    $res come from <default>s in an included file.
+    $res come from <default>s in an included file; the walls' reflectance is a spectrum and
+    the film has Mitsuba's default (gaussian) filter.
 -->
 <scene version="3.0.0">
     <path value="library"/>

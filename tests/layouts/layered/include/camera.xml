@@ -14,7 +14,7 @@
         <film type="hdrfilm">
             <integer name="width" value="$res"/>
             <integer name="height" value="18"/>
-            <rfilter type="box"/>
+            <!-- no rfilter: Mitsuba's default gaussian -->
         </film>
     </sensor>
 </scene>
