@@ -705,6 +705,75 @@ def pdf_parallel(lp: LightParams, x: Vec3, n: Vec3, w: Vec3, y: Vec3, *,
 
 
 # ----------------------------------------------------------------------------------------
+# True (direction-domain) densities: every crossing of a ray with a light
+# ----------------------------------------------------------------------------------------
+
+
+def _sphere_roots(lp: LightParams, x: Vec3, w: Vec3):
+    """Both roots `t_near <= t_far` of the ray `x + t w` (unit `w`) with the sphere, whether
+    the line meets it, and `|cos β|` at the roots (the same at both: the chord is symmetric)."""
+    dc = V.sub(lp.p0, x)
+    b = V.dot(dc, w)
+    perp = V.madd(dc, w, -b)
+    r2 = lp.radius ** 2
+    disc = r2 - V.squared_norm(perp)
+    meets = disc > 0
+    half = V.safe_sqrt(disc)
+    # t_near t_far = |dc|^2 - r^2: the smaller-magnitude root without cancellation
+    big = b + jnp.where(b >= 0, half, -half)
+    other = V.safe_div(V.squared_norm(dc) - r2, big)
+    near, far = jnp.minimum(big, other), jnp.maximum(big, other)
+    cos_b = V.safe_div(half, jnp.where(lp.radius > 0, lp.radius, 1.0))
+    return near, far, meets, cos_b
+
+
+def crossing_densities(techniques: Sequence[str], lp: LightParams, x: Vec3, n: Vec3,
+                       w: Vec3) -> dict:
+    r"""Per technique, the solid-angle density with which sampling light `lp` (selected with
+    probability one) produces the direction `w` from `x`, summed over every point where the
+    ray `x + t w` (`t > 0`, unit `w`) crosses the light, whatever lies in front of it:
+
+    - `area`: $\sum_j t_j^2 / (A |\cos\beta_j|)$ over the crossings (a sphere crossed twice
+      counts both roots; from inside a sphere, the one root ahead);
+    - `spherical`: $1/\Omega$ where `w` lies in the light's projection (a cone for spheres);
+    - `parallel`: $1/(A_\parallel \cos^3\theta)$ where `w` lies in the clipped projection;
+      0 for spheres.
+
+    Unlike `pdf_<t>`, which takes the light point a first-hit renderer found, these are the
+    densities of the light techniques over the sphere of directions: occluders, other lights
+    and a sphere's near side do not hide a crossing. Returns `{name: [K] array}`."""
+    out = {}
+    poly = [k for k in lp.kinds if k != SPHERE]
+    if poly:
+        hit, t = _polygon_hit(lp, x, w)
+        if SPHERE in lp.kinds:
+            hit = hit & (lp.kind != SPHERE)
+        y = V.madd(x, w, jnp.where(hit, t, 0.0))
+    if SPHERE in lp.kinds:
+        near, far, meets, cos_b = _sphere_roots(lp, x, w)
+        is_sphere = lp.kind == SPHERE
+        den = light_area(lp) * cos_b
+        ok = is_sphere & meets & (far > 0) & (den > 0)
+        squares = jnp.where(near > 0, near * near, 0.0) + far * far
+        sphere_area = jnp.where(ok, squares / jnp.where(ok, den, 1.0), 0.0)
+        ahead = is_sphere & meets & (near > 0)
+        sphere_spherical = jnp.where(ahead, V.safe_div(1.0, _sphere_solid_angle(lp, x)), 0.0)
+    for name in techniques:
+        if name == "parallel":
+            value = pdf_parallel(lp, x, n, w, y, on_sphere="zero") if poly else None
+        elif poly:
+            value = pdf(name, lp, x, n, w, y)
+        else:
+            value = None
+        value = None if value is None else jnp.where(hit, value, 0.0)
+        if SPHERE in lp.kinds and name != "parallel":
+            sph = sphere_area if name == "area" else sphere_spherical
+            value = sph if value is None else jnp.where(lp.kind == SPHERE, sph, value)
+        out[name] = jnp.zeros_like(x.x) if value is None else value
+    return out
+
+
+# ----------------------------------------------------------------------------------------
 # Dispatch by technique name
 # ----------------------------------------------------------------------------------------
 
