@@ -2,7 +2,8 @@
 independent references: occlusion with penumbrae, a light behind a light, a sphere light
 sinking below the horizon (failing area samples), a low-roughness conductor.
 
-Each scene is rendered once through `render()` with every applicable technique; a recording
+Each scene is rendered once per density mode (`RenderConfig.densities`: 'split', 'true')
+through `render()` with every applicable technique; a recording
 strategy captures the per-pass samples the driver hands over, so every strategy and every
 technique subset is then evaluated on the same samples by the batch fold
 (`jaxmis.estimators.run`). `test_render_is_the_fold_of_its_samples` checks that this is what
@@ -80,11 +81,11 @@ class Recording(E.Strategy):
 
 
 @functools.cache
-def recorded(scene: str):
+def recorded(scene: str, densities: str = "split"):
     """(render result, pdfs [P, T, S, N], f [P, T, S, 3], reference [P]) of `scene`."""
     rec = Recording()
     cfg = RenderConfig(strategy=rec, techniques=HS.TECHNIQUES[scene], spp=SPP, seed=SEED,
-                       resolution=(SIZE, SIZE), layers=True)
+                       resolution=(SIZE, SIZE), layers=True, densities=densities)
     result = render(HS.SCENES[scene](), cfg, progress=False)
     assert result.stats["nonfinite_samples"] == 0
     passes = rec.passes[-SPP:]  # before them: the discarded warm-up pass
@@ -94,10 +95,11 @@ def recorded(scene: str):
     return result, pdfs, f, reference
 
 
-def evaluate(scene: str, techniques: tuple, strategy: E.Strategy, passes=slice(None)):
+def evaluate(scene: str, techniques: tuple, strategy: E.Strategy, passes=slice(None),
+             densities: str = "split"):
     """(image [P], variance layer [P], reference [P]) of `strategy` on the recorded samples
     of `techniques` (a subset of the scene's), of the `passes` given."""
-    _, pdfs, f, reference = recorded(scene)
+    _, pdfs, f, reference = recorded(scene, densities)
     idx = [HS.TECHNIQUES[scene].index(t) for t in techniques]
     pdfs, f = pdfs[:, passes], f[:, passes]
     est = E.run(strategy, jnp.asarray(pdfs[:, :, idx][..., idx]), jnp.asarray(f[:, :, idx]),
@@ -105,40 +107,44 @@ def evaluate(scene: str, techniques: tuple, strategy: E.Strategy, passes=slice(N
     return np.asarray(est.value)[:, 0], np.asarray(est.layers["variance"])[:, 0], reference
 
 
-def jackknifed(scene: str, techniques: tuple, strategy: E.Strategy):
+def jackknifed(scene: str, techniques: tuple, strategy: E.Strategy, densities: str = "split"):
     """The half-sample jackknife of `strategy` per pixel: 2 F_T - (F_first + F_second) / 2,
     the halves being the first and the last SPP / 2 passes."""
     half = SPP // 2
-    whole = evaluate(scene, techniques, strategy)[0]
-    first = evaluate(scene, techniques, strategy, slice(None, half))[0]
-    second = evaluate(scene, techniques, strategy, slice(half, None))[0]
+    whole = evaluate(scene, techniques, strategy, densities=densities)[0]
+    first = evaluate(scene, techniques, strategy, slice(None, half), densities)[0]
+    second = evaluate(scene, techniques, strategy, slice(half, None), densities)[0]
     return 2 * whole - (first + second) / 2
 
 
 def _cases():
-    for scene in HS.SCENES:
-        kind = "sphere" if scene == "sphere_horizon" else "rect"
-        for techniques in TECHNIQUE_SETS[kind]:
-            for name in MULTI:
-                yield pytest.param(scene, techniques, name,
-                                   id=f"{scene}-{'+'.join(techniques)}-{name}")
-        for technique in HS.TECHNIQUES[scene]:
-            yield pytest.param(scene, (technique,), "single", id=f"{scene}-{technique}-single")
+    for densities in ("split", "true"):
+        mode = "" if densities == "split" else "-true"
+        for scene in HS.SCENES:
+            kind = "sphere" if scene == "sphere_horizon" else "rect"
+            for techniques in TECHNIQUE_SETS[kind]:
+                for name in MULTI:
+                    yield pytest.param(scene, techniques, name, densities,
+                                       id=f"{scene}-{'+'.join(techniques)}-{name}{mode}")
+            for technique in HS.TECHNIQUES[scene]:
+                yield pytest.param(scene, (technique,), "single", densities,
+                                   id=f"{scene}-{technique}-single{mode}")
 
 
-@pytest.mark.parametrize("scene, techniques, name", list(_cases()))
-def test_strategy_matches_reference(scene, techniques, name):
-    image, variance, reference = evaluate(scene, techniques, E.make_strategy(name))
+@pytest.mark.parametrize("scene, techniques, name, densities", list(_cases()))
+def test_strategy_matches_reference(scene, techniques, name, densities):
+    image, variance, reference = evaluate(scene, techniques, E.make_strategy(name),
+                                          densities=densities)
     assert np.all(np.isfinite(image)) and np.all(np.isfinite(variance))
     d = image - reference
     se = np.sqrt(variance.sum()) / d.size
     ratio = d.var(ddof=1) / variance.mean()
-    label = f"{scene} {name} {'+'.join(techniques)}"
+    label = f"{scene} {name} {'+'.join(techniques)} ({densities} densities)"
     assert 0.8 < ratio < 1.25, f"{label}: empirical variance / variance layer = {ratio:.3f}"
     if name == "fan":
         return
     if name in CONSISTENT:
-        image = jackknifed(scene, techniques, E.make_strategy(name))
+        image = jackknifed(scene, techniques, E.make_strategy(name), densities)
         d = image - reference
         se = d.std(ddof=1) / np.sqrt(d.size)
         label += " (jackknife)"
@@ -226,20 +232,21 @@ def test_solve_status_is_reported():
     assert counts["RANK_DEFICIENT"] > 32, counts
 
 
+@pytest.mark.parametrize("densities", ["split", "true"])
 @pytest.mark.parametrize("scene", list(HS.SCENES))
-def test_embree_path_hands_over_the_in_kernel_samples(scene):
-    """The Embree path, whose BSDF rays are intersected with the emitters first and then
-    tested for occlusion, gives the strategy the in-kernel path's samples (densities and
-    integrand) on occluders, lights behind lights, a sphere light at the horizon and a glossy
-    plate. Bound: at most 0.1% of the values differ by more than 1e-4 relative (rays through
-    shared edges)."""
+def test_embree_path_hands_over_the_in_kernel_samples(scene, densities):
+    """The Embree path, whose BSDF rays (with true densities, every technique's rays) are
+    intersected with the emitters first and then tested for occlusion, gives the strategy
+    the in-kernel path's samples (densities and integrand) on occluders, lights behind
+    lights, a sphere light at the horizon and a glossy plate. Bound: at most 0.1% of the
+    values differ by more than 1e-4 relative (rays through shared edges)."""
     from jaxmis.render.prepare import prepare
 
     samples = {}
     for intersect in ("kernel", "embree"):
         rec = Recording()
         cfg = RenderConfig(strategy=rec, techniques=HS.TECHNIQUES[scene], spp=4, seed=SEED,
-                           resolution=(SIZE, SIZE), intersect=intersect)
+                           resolution=(SIZE, SIZE), intersect=intersect, densities=densities)
         if intersect == "embree" and scene != "sphere_horizon":
             assert prepare(HS.SCENES[scene](), cfg).emitters_first is not None
         render(HS.SCENES[scene](), cfg, progress=False)

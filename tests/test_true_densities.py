@@ -134,3 +134,124 @@ def test_sphere_far_side_area_sample_has_both_roots():
     got = float(L.crossing_densities(("area",), lp, x, n, w)["area"][0])
     np.testing.assert_allclose(got, expected, rtol=1e-10)
     assert float(L.pdf_area(lp, x, n, w, Vec3(*(jnp.asarray([a]) for a in far_point)))[0]) == 0
+
+
+def _light_samples(scene, techniques, densities, passes=8, size=8):
+    """Shading points, light-slot directions, sampled light points and lights, and the
+    integrand `f[..., 0]` of `passes` passes of `scene` (in-kernel), stacked over passes."""
+    from jaxmis.render.passes import trace_pass
+    from jaxmis.render.prepare import prepare
+    from jaxmis.render.render import RenderConfig
+
+    cfg = RenderConfig(techniques=techniques, resolution=(size, size), densities=densities)
+    p = prepare(scene, cfg)
+    out = []
+    for k in range(passes):
+        sh, ev, _ = trace_pass(p, p.arrays, np.arange(size * size), 5, k, {})
+        for s, name in enumerate(p.techniques.names):
+            if name != "bsdf":
+                out.append((np.stack(sh.x, -1), np.stack(sh.directions[s], -1),
+                            np.stack(sh.light_point[s], -1), np.asarray(sh.light[s]),
+                            np.asarray(ev.f[:, s, 0])))
+    return [np.concatenate(a) for a in zip(*out)]
+
+
+def _crosses(x, w, center, half):
+    t = (center[2] - x[:, 2]) / w[:, 2]
+    q = x + t[:, None] * w
+    return (t > 0) & (np.abs(q[:, 0] - center[0]) < half[0]) & (np.abs(q[:, 1] - center[1])
+                                                                 < half[1])
+
+
+@pytest.mark.parametrize("densities", ["split", "true"])
+def test_light_behind_a_light_sees_the_front_light(densities):
+    """`stacked` (a small light below a large one): with true densities a sample of the
+    upper light whose ray crosses the lower light has the lower light's radiance, closed
+    form rho / pi cos θ L_lower (the split's occlusion ray sees the lower light as an
+    occluder: 0); every other light sample has its own light's."""
+    import hard_scenes as HS
+    from render_helpers import RHO
+
+    x, w, _, light, f = _light_samples(HS.stacked(), ("area", "spherical"), densities)
+    (cu, hu, lu), (cl, hl, ll) = HS.STACK_UPPER, HS.STACK_LOWER
+    front = _crosses(x, w, cl, hl)
+    behind = front & (light == 0)  # light 0: the upper one
+    assert behind.sum() > 100, "too few samples of the upper light behind the lower one"
+    radiance = np.where(front, ll, np.where(_crosses(x, w, cu, hu), lu, 0.0))
+    if densities == "split":
+        radiance = np.where(behind, 0.0, radiance)
+    expected = RHO / np.pi * np.maximum(w[:, 2], 0) * radiance
+    # float32 kernels; rays through a light's edge may go either way
+    wrong = ~np.isclose(f, expected, rtol=1e-4, atol=1e-7)
+    assert wrong.mean() < 1e-3, f"{wrong.sum()} of {f.size} light samples disagree"
+
+
+def test_sphere_far_side_area_sample_sees_the_near_side():
+    """`sphere_horizon` with true densities: an area sample on the sphere's far side is the
+    direction through its near side, of radiance L: f = rho / pi max(0, cos θ) L (first-hit
+    densities fail it)."""
+    import hard_scenes as HS
+    from render_helpers import RHO
+
+    x, w, y, _, f = _light_samples(HS.sphere_horizon(), ("area",), "true")
+    center, _, radiance = HS.SPHERE
+    far = np.sum((y - np.asarray(center)) * w, -1) > 0
+    assert far.mean() > 0.3
+    expected = RHO / np.pi * np.maximum(w[:, 2], 0) * radiance
+    np.testing.assert_allclose(f[far], expected[far], rtol=1e-4, atol=1e-7)
+    assert np.mean(f[far] > 0) > 0.5
+
+
+def test_densities_option_checked_recorded_and_on_the_command_line(tmp_path, capsys):
+    """A bad mode and a scene with more lights than true densities take are refused naming
+    the option and the limit; `--densities` reaches the sidecar and the checkpoint key."""
+    import hard_scenes as HS
+
+    from jaxmis.cli import main
+    from jaxmis.render.integrator import TRUE_DENSITIES_MAX_LIGHTS
+    from jaxmis.render.prepare import prepare
+    from jaxmis.render.render import RenderConfig
+    from jaxmis.render.scene import Scene
+
+    with pytest.raises(ValueError, match="densities: expected one of split, true"):
+        RenderConfig(densities="exact")
+    many = HS.occluded()
+    lights = tuple(HS._light((0.1 * i, 0.0, 1.5), (0.04, 0.04), 1.0)
+                   for i in range(TRUE_DENSITIES_MAX_LIGHTS + 1))
+    many = Scene("many", many.sensor, many.shapes + lights)
+    with pytest.raises(ValueError, match="at most 16 lights.*has 18"):
+        prepare(many, RenderConfig(densities="true"))
+    prepare(many, RenderConfig(densities="split"))
+    out = tmp_path / "x.npy"
+    assert main(["render", "boards", "--resolution", "4x4", "--spp", "1", "--quiet",
+                 "--densities", "true", "--checkpoint", str(tmp_path / "c"),
+                 "--out", str(out)]) == 0
+    assert '"densities": "true"' in (tmp_path / "x.npy.json").read_text()
+    assert main(["render", "boards", "--resolution", "4x4", "--spp", "2", "--quiet",
+                 "--resume", str(tmp_path / "c"), "--out", str(out)]) == 2
+    assert "densities" in capsys.readouterr().err
+    assert main(["render", "boards", "--densities", "exact", "--out", str(out)]) == 2
+
+
+@pytest.mark.parametrize("selection", ["all", "trained", "power"])
+@pytest.mark.parametrize("strategy", ["power", "optimal-progressive"])
+def test_true_densities_with_every_light_selection(selection, strategy):
+    """`stacked` (two lights, one behind the other) with true densities under light
+    selection 'all' (one slot per light: each slot's density sums only its own light's
+    crossings), 'trained' (per-pixel pmfs) and 'power': unbiased against the closed form,
+    |mean error| < 4 se (se from the variance layer over the 1024 replicate pixels)."""
+    import hard_scenes as HS
+
+    from jaxmis.render.render import RenderConfig, render
+
+    cfg = RenderConfig(strategy=strategy, techniques=("bsdf", "area", "spherical"), spp=64,
+                       seed=2, resolution=(HS.WIDTH, HS.HEIGHT), layers=True,
+                       densities="true", light_selection=selection)
+    result = render(HS.stacked(), cfg, progress=False)
+    image = result.image[..., 0].reshape(-1).astype(np.float64)
+    variance = result.layers["variance"][..., 0].reshape(-1).astype(np.float64)
+    reference = HS.reference_image("stacked")
+    d = image - reference
+    se = np.sqrt(variance.sum()) / d.size
+    assert abs(d.mean()) < 4 * se, f"error {d.mean():+.2e} vs bound {4 * se:.2e}"
+    assert 0.8 < d.var(ddof=1) / variance.mean() < 1.25

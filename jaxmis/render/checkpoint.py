@@ -86,7 +86,8 @@ def checkpoint_key(scene: Scene, config, prepared: PreparedScene,
         "techniques": list(config.techniques), "technique_slots": list(prepared.techniques.labels),
         "light_selection": config.light_selection, "seed": config.seed,
         "resolution": [prepared.camera.width, prepared.camera.height],
-        "camera_jitter": config.camera_jitter, "visibility": config.visibility}))
+        "camera_jitter": config.camera_jitter, "visibility": config.visibility,
+        "densities": prepared.densities}))
 
 
 def content_digest(passes: int, leaves) -> str:

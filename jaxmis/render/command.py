@@ -8,7 +8,13 @@ from .. import io
 from ..checks import argtype
 from ..cli import output_file, real
 from ..estimators import STRATEGIES, make_strategy, strategy_options
-from .integrator import TECHNIQUES, parse_technique, technique_pairs, zero_floor_problem
+from .integrator import (
+    TECHNIQUES,
+    TRUE_DENSITIES_MAX_LIGHTS,
+    parse_technique,
+    technique_pairs,
+    zero_floor_problem,
+)
 from .output import check_output_path, write_render
 from .render import CONFIG_CHECKS, STRATEGY_CHECKS, RenderConfig, render
 from .scene import Scene
@@ -141,6 +147,11 @@ def add_render_parser(subparsers) -> None:
                    help="fan: passes per ridge batch (default 4)")
     p.add_argument("--ridge", type=argtype(STRATEGY_CHECKS["ridge"]),
                    help="fan: ridge weight lambda (default 1)")
+    p.add_argument("--densities", choices=CONFIG_CHECKS["densities"].values, default="split",
+                   help="technique densities where a ray meets no light or another light "
+                   "first: 'split' (first-hit; at zero integrand only the drawing technique's) "
+                   "or 'true' (over the sphere of directions, every light a ray crosses; "
+                   f"at most {TRUE_DENSITIES_MAX_LIGHTS} lights); default split")
     p.add_argument("--layers", action="store_true",
                    help="also write per-pixel alpha, weights, variance estimates and "
                    "non-finite sample counts")
@@ -214,7 +225,7 @@ def _render(args) -> int:
         light_selection=args.light_selection, spp=args.spp, time_budget=args.time_budget,
         seed=args.seed, resolution=args.resolution, layers=args.layers,
         max_nonfinite=args.max_nonfinite, camera_jitter=args.camera_jitter,
-        visibility=args.visibility, **selection)
+        visibility=args.visibility, densities=args.densities, **selection)
     scene = load_any_scene(args.scene, dict(args.scene_params))
     result = render(scene, config, progress=not args.quiet, checkpoint=args.checkpoint,
                     checkpoint_seconds=args.checkpoint_every, resume=args.resume)

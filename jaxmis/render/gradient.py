@@ -27,9 +27,11 @@ def fixed_intersection_estimate(prepared: PreparedScene, pixels, seed: int, pass
 
     def estimate(arrays: SceneArrays):
         o, d, u = pass_samples(prepared, arrays, pixels, seed, pass_index)
-        sh = shade(arrays, tech, o, d, jnp.asarray(prim), u, pixels)
+        sh = shade(arrays, tech, o, d, jnp.asarray(prim), u, pixels,
+                   densities=prepared.densities)
         ev = stack_evaluation(evaluate(arrays, tech, sh, jnp.asarray(hit_prim),
-                                       jnp.asarray(visible), eps))
+                                       jnp.asarray(visible), eps,
+                                       densities=prepared.densities), prepared.densities)
         state = strategy.add(counts, strategy.init(counts, (pixels.shape[0],), 3, o.x.dtype),
                              ev.pdfs, ev.f)
         return state["sum"] + jnp.stack(sh.emission, -1)

@@ -12,12 +12,17 @@ from the tracer's `t` instead, which is cheaper):
 3. `evaluate`: the integrand $f = L_e\,f_r\,|\cos\theta|\,V$ of every sample and the density
    of *every* technique at it (what MIS needs), `pdfs[k, s, i]`, `f[k, s, c]`.
 
-Technique densities follow the first-hit convention of pbrt and Mitsuba: a light technique's
-density at a direction is that of the light the direction reaches (for light samples: the
-sampled light; for BSDF samples: the emitter the ray hits), times its probability under the
-technique's own light selection (scene-wide, or the sample's pixel's under a trained
-selection), whichever technique drew the sample. Shading uses the geometric
-normal (flat shading).
+Two density modes (`DENSITIES`). `split`: technique densities follow the first-hit
+convention of pbrt and Mitsuba: a light technique's density at a direction is that of the
+light the direction reaches (for light samples: the sampled light; for BSDF samples: the
+emitter the ray hits), times its probability under the technique's own light selection
+(scene-wide, or the sample's pixel's under a trained selection), whichever technique drew
+the sample, and where f = 0 only the drawing technique keeps its density
+(`stack_evaluation`). `true`: every technique's density over the sphere of directions, a
+light technique's the sum over every light its ray crosses (`light_crossings`) times its
+selection probabilities, and a light sample's integrand is the radiance of the first hit
+along its direction (see `stack_evaluation` for why both are unbiased). Shading uses the
+geometric normal (flat shading).
 """
 
 import dataclasses
@@ -40,6 +45,11 @@ BSDF = "bsdf"
 TECHNIQUES = (BSDF,) + L.TECHNIQUES
 LIGHT_SELECTIONS = ("uniform", "power", "all", "trained")
 RANDOMS_PER_SLOT = 3
+DENSITIES = ("split", "true")
+#: densities 'true' sums every light's crossings at every sample: at most this many lights
+#: (one per rectangle, triangle of a mesh emitter or sphere; as many rows as the Embree
+#: path's in-kernel emitter test takes, `prepare.EMITTERS_FIRST_MAX_ROWS`)
+TRUE_DENSITIES_MAX_LIGHTS = 16
 #: light selection 'all' refuses to make more technique slots than this (the per-pixel
 #: systems of the optimal strategies grow with the square of the slots, their solves cubed)
 MAX_ALL_SLOTS = 16
@@ -353,6 +363,24 @@ def _offset(x: Vec3, n: Vec3, w: Vec3, eps) -> Vec3:
     return V.madd(x, n, side)
 
 
+#: With true densities, closest-hit rays start on the line from the shading point itself,
+#: `eps / max(|cos θ|, 1 / ALONG_RAY_MAX)` along it (at height `eps` off a flat surface,
+#: at most `ALONG_RAY_MAX eps` from it): what they hit must be what the direction from the
+#: shading point crosses, where its densities are evaluated. (Rays offset along the normal
+#: see the lights from `eps` closer: a light in front of another one covers a share ~2 eps/h
+#: more of it, measured as a +0.15% bias on the `stacked` test scene.)
+ALONG_RAY_MAX = 16.0
+
+
+def ray_origin(x: Vec3, n: Vec3, w: Vec3, eps, densities: str = "split") -> Vec3:
+    """Where a technique ray along `w` from the shading point `x` starts: off the surface
+    along the normal (`split`), or along the ray itself (`true`, see `ALONG_RAY_MAX`)."""
+    if densities != "true":
+        return _offset(x, n, w, eps)
+    cos = jnp.abs(V.dot(n, w))
+    return V.madd(x, w, eps / jnp.maximum(cos, 1.0 / ALONG_RAY_MAX))
+
+
 def _surface(scene: SceneArrays, prim, origins: Vec3, dirs: Vec3, t=None):
     """`(valid, x, n)` of the hits on `prim`: recomputed from the geometry (differentiable),
     or, given the tracer's `t`, the point `o + t d` with the primitive's normal (cheaper)."""
@@ -439,13 +467,16 @@ def _emission(scene: SceneArrays, techniques, light, w: Vec3, y: Vec3, valid) ->
 
 
 def shade(scene: SceneArrays, techniques: TechniqueSet, origins: Vec3, dirs: Vec3,
-          prim, u, pixel=None, hit_t=None, split_materials=False) -> Shading:
+          prim, u, pixel=None, hit_t=None, split_materials=False,
+          densities: str = "split") -> Shading:
     """Camera hits and one sampled direction per technique slot; `u` holds `3 S` arrays `[K]`
     (`u[3 s + i]`: slot `s`'s `i`-th random number); `pixel` `[K]`: each sample's pixel
     (needed when `scene.selection` is per pixel). `hit_t`: the tracer's ray parameter of the
     camera hits, if known (as in `evaluate`: cheaper, not differentiable in the geometry).
     `split_materials`: run the microfacet BSDF code on the samples on microfacet materials
-    only (`MaterialSplit`, from `SPLIT_MIN_SAMPLES` samples on), here and in `evaluate`."""
+    only (`MaterialSplit`, from `SPLIT_MIN_SAMPLES` samples on), here and in `evaluate`.
+    `densities='true'`: an area sample on a sphere's far side is a sample (of the direction
+    through both sides; first-hit densities give it pdf 0)."""
     if any(pmf.ndim == 2 for pmf in scene.selection) and pixel is None:
         raise ValueError("shade: a per-pixel selection pmf needs the samples' pixels")
     valid, x, n = materialize(_surface, scene, prim, origins, dirs, hit_t)
@@ -492,27 +523,36 @@ def shade(scene: SceneArrays, techniques: TechniqueSet, origins: Vec3, dirs: Vec
         light.append(idx)
         points.append(ls.y)
         dists.append(ls.dist)
-        oks.append(valid & (ls.pdf > 0))
+        far_side_counts = densities == "true" and name == "area"
+        oks.append(valid & ((ls.dist > 0) if far_side_counts else (ls.pdf > 0)))
     return Shading(valid, x, n, wi, material_id, emitter, emission, tuple(directions),
                    tuple(light), tuple(points), tuple(dists), tuple(oks), pixel, split)
 
 
-def rays_of(sh: Shading, techniques: TechniqueSet, eps: float):
+def closest_slots(techniques: TechniqueSet, densities: str) -> tuple[bool, ...]:
+    """Per slot, whether its ray needs the closest hit: BSDF slots, and with true densities
+    every slot (a light sample's integrand is the radiance of the first hit along it);
+    otherwise (a light sample, split densities) its occlusion."""
+    return tuple(name == BSDF or densities == "true" for name in techniques.names)
+
+
+def rays_of(sh: Shading, techniques: TechniqueSet, eps: float, densities: str = "split"):
     """Each slot's ray for Embree: `(origin, direction, tmax)` per slot, origin and direction
     as `Vec3` of `[K]` arrays (stack them outside the kernel: see `Evaluation`).
 
     Rays start at the shading point offset off its surface. A shadow ray aims from there at
     the light point itself (not along the sample direction from the unshifted point, which
-    can enter the light before its end) and stops `2 eps` short of it. Slots without a
-    sample get a placeholder ray (unit direction, `tmax = 0`) whose result is ignored.
+    can enter the light before its end) and stops `2 eps` short of it; a closest-hit ray
+    (`closest_slots`) goes along the sample direction. Slots without a sample get a
+    placeholder ray (unit direction, `tmax = 0`) whose result is ignored.
     """
     rays = []
     one, zero = jnp.ones_like(sh.x.x), jnp.zeros_like(sh.x.x)
-    for s, name in enumerate(techniques.names):
+    for s, closest in enumerate(closest_slots(techniques, densities)):
         ok = sh.ok[s]
         w = V.select(ok, sh.directions[s], Vec3(zero, zero, one))
-        origin = _offset(sh.x, sh.n, w, eps)
-        if name == BSDF:
+        origin = ray_origin(sh.x, sh.n, w, eps, densities)
+        if closest:
             far = jnp.full_like(zero, jnp.inf)
         else:
             to_light, dist = V.safe_normalize(V.sub(sh.light_point[s], origin))
@@ -538,25 +578,72 @@ class Evaluation(NamedTuple):
     bad: Array
 
 
+def _selection_weight(scene: SceneArrays, techniques: TechniqueSet, sh: Shading, slot: int,
+                      light):
+    """The probability with which light slot `slot` picks light `light` (`[K]` indices, -1
+    for none, or one static index): under its own selection pmf (scene-wide, or the
+    sample's pixel's), or, bound to a group under 'all', the light's share of its group."""
+    static = isinstance(light, int)
+    at = light if static else jnp.maximum(light, 0)
+    bound = techniques.lights[slot]
+    if bound is None:
+        pmf = scene.selection[techniques.selections[slot]]
+        if pmf.ndim == 2:
+            return pmf[sh.pixel, at]
+        return pmf[at] if static else V.take(pmf, at)
+    start, stop = techniques.groups[bound]
+    if static:
+        return scene.group_pmf[at] if start <= at < stop else 0.0
+    return jnp.where((light >= start) & (light < stop), V.take(scene.group_pmf, at), 0.0)
+
+
+def _slot_lights(techniques: TechniqueSet, slot: int) -> range:
+    """The lights light slot `slot` can pick."""
+    bound = techniques.lights[slot]
+    return (range(len(techniques.light_kinds)) if bound is None
+            else range(*techniques.groups[bound]))
+
+
+def light_crossings(scene: SceneArrays, techniques: TechniqueSet, x: Vec3, n: Vec3,
+                    w: Vec3) -> dict:
+    """`{technique: (density of light 0, light 1, ...)}`, `[K]` each: for every light
+    technique of the set and every light of the scene, the solid-angle density with which
+    sampling that light produces the direction `w` from `x` (`lights.crossing_densities`:
+    summed over the ray's crossings with the light, whatever is hit first; zero where the ray
+    misses it). A slot's true density is these times its selection weights, summed."""
+    names = tuple(dict.fromkeys(t for t in techniques.names if t != BSDF))
+    per_light = [L.crossing_densities(names, dataclasses.replace(_gather_lights(scene, light),
+                                                                 kinds=(kind,)), x, n, w)
+                 for light, kind in enumerate(techniques.light_kinds)]
+    return {name: tuple(d[name] for d in per_light) for name in names}
+
+
 def evaluate(scene: SceneArrays, techniques: TechniqueSet, sh: Shading, hit_prim, visible,
-             eps: float, hit_t=None):
+             eps: float, hit_t=None, densities: str = "split"):
     """Integrand and every technique's density at each slot's sample, as
     `(f, pdfs, blame)`: `f[s]` an `RGB`, `pdfs[s][i]` arrays `[K]`; `blame[s]` `[K]` names
     what a non-finite sample comes from: the light it reached where the light's radiance,
     densities or sampled direction are non-finite, else -1 (the camera hit's material).
 
-    `hit_prim[s]` `[S, K]`: closest primitive of slot `s`'s ray (used for BSDF slots);
-    `visible[s]`: slot `s`'s light sample is unoccluded (used for light slots). `hit_t[s]`:
-    the tracer's ray parameter of that hit, if known: the BSDF slots' hit points are then
-    `origin + t w` instead of a recomputed intersection (cheaper; not differentiable with
-    respect to the geometry).
+    `hit_prim[s]` `[S, K]`: closest primitive of slot `s`'s ray (used for the slots of
+    `closest_slots`); `visible[s]`: slot `s`'s light sample is unoccluded (used for the
+    other light slots). `hit_t[s]`: the tracer's ray parameter of that hit, if known: the
+    hit points are then `origin + t w` instead of a recomputed intersection (cheaper; not
+    differentiable with respect to the geometry).
+
+    `densities` (`DENSITIES`): 'split', first-hit densities (a light technique's density
+    is that of the light the sample reached); 'true', every light technique's density of
+    the direction over every light its ray crosses (`light_crossings`), and a light
+    sample's integrand the radiance of the first hit along its direction (another light
+    in front of the sampled one, a sphere's near side), zero behind an occluder.
     """
     frame = frame_from_normal(sh.n)
     fs, pdf_rows, blame = [], [], []
+    closest = closest_slots(techniques, densities)
     for s, name in enumerate(techniques.names):
         w = sh.directions[s]
-        if name == BSDF:
-            origin = _offset(sh.x, sh.n, w, eps)
+        if closest[s]:
+            origin = ray_origin(sh.x, sh.n, w, eps, densities)
             hit, y, _ = _surface(scene, hit_prim[s], origin, w,
                                  None if hit_t is None else hit_t[s])
             light = jnp.where(hit & sh.ok[s], _prim_lookup(scene.prim_light, hit_prim[s]), -1)
@@ -569,48 +656,81 @@ def evaluate(scene: SceneArrays, techniques: TechniqueSet, sh: Shading, hit_prim
                                to_local(frame, w))
         keep = sh.ok[s] & sh.valid & ((p_bsdf > 0) if name == BSDF else True)
         fs.append(RGB(*(jnp.where(keep, c, 0.0) for c in V.rgb_mul(radiance, value))))
-        # first hit: a light technique's density is that of the light `light` times its
-        # probability under the technique's own selection; the density is shared by the
-        # slots of one sampling method (one per group under 'all', one per selection)
-        densities, row = {}, []
-        at = jnp.maximum(light, 0)
-        for name_j, bound_j, pmf_j in zip(techniques.names, techniques.lights,
-                                          techniques.selections):
-            if name_j == BSDF:
-                row.append(jnp.where(keep, p_bsdf, 0.0))
-                continue
-            if name_j not in densities:
-                densities[name_j] = materialize(lambda light, w, y, name_j=name_j: _for_light(
-                    scene, techniques, light,
-                    lambda params: L.pdf(name_j, params, sh.x, sh.n, w, y)), light, w, y)
-            if bound_j is None:
-                pmf = scene.selection[pmf_j]
-                weight = V.take(pmf, at) if pmf.ndim == 1 else pmf[sh.pixel, at]
-            else:
-                start, stop = techniques.groups[bound_j]
-                weight = jnp.where((light >= start) & (light < stop),
-                                   V.take(scene.group_pmf, at), 0.0)
-            row.append(jnp.where(keep & (light >= 0), weight * densities[name_j], 0.0))
+        row = []
+        if densities == "true":
+            # every light each slot can pick, weighted by its probability of picking it
+            crossings = materialize(lambda w: light_crossings(scene, techniques, sh.x, sh.n,
+                                                              w), w)
+            for j, name_j in enumerate(techniques.names):
+                if name_j == BSDF:
+                    row.append(jnp.where(keep, p_bsdf, 0.0))
+                    continue
+                total = sum(_selection_weight(scene, techniques, sh, j, i) * crossings[name_j][i]
+                            for i in _slot_lights(techniques, j))
+                row.append(jnp.where(keep, total, 0.0))
+            finite = [a for d in crossings.values() for a in d]
+        else:
+            # first hit: a light technique's density is that of the light `light` times its
+            # probability under the slot's selection; the density is shared by the slots of
+            # one technique (one per group under 'all')
+            per_light = {}
+            for j, name_j in enumerate(techniques.names):
+                if name_j == BSDF:
+                    row.append(jnp.where(keep, p_bsdf, 0.0))
+                    continue
+                if name_j not in per_light:
+                    per_light[name_j] = materialize(
+                        lambda light, w, y, name_j=name_j: _for_light(
+                            scene, techniques, light,
+                            lambda params: L.pdf(name_j, params, sh.x, sh.n, w, y)),
+                        light, w, y)
+                weight = _selection_weight(scene, techniques, sh, j, light)
+                row.append(jnp.where(keep & (light >= 0), weight * per_light[name_j], 0.0))
+            finite = list(per_light.values())
         pdf_rows.append(tuple(row))
         light_finite = functools.reduce(jnp.logical_and, [
-            jnp.isfinite(a) for a in (*radiance, *w, *densities.values())])
+            jnp.isfinite(a) for a in (*radiance, *w, *finite)])
         blame.append(jnp.where(light_finite, -1, light))
     return tuple(fs), tuple(pdf_rows), tuple(blame)
 
 
-def stack_evaluation(parts) -> Evaluation:
-    """The arrays of `evaluate`'s output, non-finite samples dropped and marked; occluded,
-    failed and dropped samples keep only their own technique's density (see
-    `weights.isolate_zero_samples`, here per component: stacked `[K, S, N]` arrays cost XLA's
-    CPU fusion several times as much)."""
+def stack_evaluation(parts, densities: str = "split") -> Evaluation:
+    r"""The arrays of `evaluate`'s output, non-finite samples dropped and marked; with
+    `densities='split'` occluded, failed and dropped samples keep only their own technique's
+    density (see `weights.isolate_zero_samples`), with 'true' only failed samples (own
+    density 0: no direction) and dropped ones. Written per component: stacked `[K, S, N]`
+    arrays cost XLA's CPU fusion several times as much.
+
+    Why true densities are unbiased. The domain is the sphere of directions $\Omega$ at the
+    shading point plus, per technique $i$, a private point $z_i$ for its failed samples (of
+    probability $P_i(z_i)$; only technique $i$ has density there, and $f = 0$). On $\Omega$,
+    $f(\omega) = L(\text{first hit}) f_r |\cos|$ (zero behind an occluder and below the
+    horizon) and every $p_i$ is the true density of its sampler, so $\int_\Omega p_i\,d\omega
+    + P_i(z_i) = 1$. The exact system has $A_{ik} = \int_\Omega p_i p_k / \sum_j n_j p_j +
+    \delta_{ik} P_i(z_i) / n_i$ and $b_i = \int_\Omega p_i f / \sum_j n_j p_j$, so $\sum_i n_i
+    A_{ik} = 1$ and $\sum_i n_i b_i = F$: for its solution $\sum_k \alpha_k = \sum_i n_i
+    (A\alpha)_i = \sum_i n_i b_i = F$. The control-variate estimator $\sum_k \alpha_k +
+    \sum_i \frac{1}{n_i} \sum_{s} (f - \sum_k \alpha_k p_k) / \sum_j n_j p_j$ has, for *any*
+    $\alpha$, the expectation $\sum_k \alpha_k + \int_\Omega (f - \sum_k \alpha_k p_k)
+    - \sum_i \alpha_i P_i(z_i) = F$ (a failed sample contributes $-\alpha_i / n_i$), given
+    the usual coverage (the mixture is positive wherever $f \ne 0$). Heuristic weights sum to
+    one wherever the mixture is positive: unbiased too; they differ from the split's only
+    where a ray crosses more than one light point (a light behind a light, a sphere's two
+    sides). Unlike the split, no technique's density is discarded at blocked directions, so
+    optimal MIS keeps its variance reduction there."""
     fs, pdf_rows, _ = parts
     f_cols, pdf_cols, good = [], [], []
     for s, (c, r) in enumerate(zip(fs, pdf_rows)):
         ok = functools.reduce(jnp.logical_and, [jnp.isfinite(a) for a in (*c, *r)])
-        c = [jnp.where(ok, a, 0.0) for a in c]
-        zero = functools.reduce(jnp.logical_and, [a == 0 for a in c])
+        if densities == "true":  # a sample is failed where its own density is zero
+            ok_own = ok & (r[s] > 0)
+            c = [jnp.where(ok_own, a, 0.0) for a in c]
+            alone = ~ok_own
+        else:
+            c = [jnp.where(ok, a, 0.0) for a in c]
+            alone = functools.reduce(jnp.logical_and, [a == 0 for a in c])
         own = jnp.where(ok & (r[s] > 0), r[s], 1.0)
-        r = [jnp.where(zero, own if i == s else 0.0, jnp.where(ok, a, 0.0))
+        r = [jnp.where(alone, own if i == s else 0.0, jnp.where(ok, a, 0.0))
              for i, a in enumerate(r)]
         f_cols.append(jnp.stack(c, -1))
         pdf_cols.append(jnp.stack(r, -1))

@@ -47,6 +47,7 @@ from .integrator import (
     SceneArrays,
     TechniqueSet,
     _prim_lookup,
+    closest_slots,
     evaluate,
     rays_of,
     shade,
@@ -104,6 +105,7 @@ class Static(NamedTuple):
     triangles: TriangleLayout | None = None  # in-kernel rows (`PreparedScene.triangles`)
     emitters_first: TriangleLayout | None = None  # `PreparedScene.emitters_first`
     split_materials: bool = False  # `PreparedScene.split_materials`
+    densities: str = "split"  # `integrator.DENSITIES`
 
 
 class NonFinite(NamedTuple):
@@ -167,7 +169,8 @@ def _camera_hits(arrays: SceneArrays, cam, seed, pass0, pixels, *, st: Static):
 def _shade(arrays: SceneArrays, cam, seed, pass0, pixels, prim, t, *, st: Static):
     o, d, u = _samples(cam, seed, pass0, pixels, st)
     return shade(arrays, st.techniques, o, d, prim, u,
-                 _sample_pixels(pixels, st.devices, st.npasses), t, st.split_materials)
+                 _sample_pixels(pixels, st.devices, st.npasses), t, st.split_materials,
+                 st.densities)
 
 
 def _technique_geometry(arrays: SceneArrays, rows: Rows | None, st: Static):
@@ -188,7 +191,7 @@ def _technique_geometry(arrays: SceneArrays, rows: Rows | None, st: Static):
 @functools.partial(jax.jit, static_argnames="st")
 def _technique_hits(arrays: SceneArrays, sh, *, st: Static):
     """In-kernel hits of the technique rays: `(hit_prim, visible, t)`, `[S, K]` each."""
-    rays = rays_of(sh, st.techniques, st.eps)
+    rays = rays_of(sh, st.techniques, st.eps, st.densities)
     rows, radii = _technique_geometry(
         arrays, triangle_rows(arrays.vertices, arrays.faces, st.triangles), st)
     hits = closest_hits(rows, arrays.centers, radii, [(o, d, tmax, None) for o, d, tmax in rays])
@@ -198,7 +201,7 @@ def _technique_hits(arrays: SceneArrays, sh, *, st: Static):
 
 @functools.partial(jax.jit, static_argnames="st")
 def _evaluate(arrays: SceneArrays, sh, hit_prim, visible, hit_t, *, st: Static):
-    return evaluate(arrays, st.techniques, sh, hit_prim, visible, st.eps, hit_t)
+    return evaluate(arrays, st.techniques, sh, hit_prim, visible, st.eps, hit_t, st.densities)
 
 
 def _in_kernel_pass(arrays: SceneArrays, cam, seed, pass0, pixels, st: Static, *, seen=None,
@@ -239,9 +242,10 @@ def _shade_rays(arrays: SceneArrays, cam, seed, pass0, pixels, tri_prim, *, st: 
                                [(o, d, triangle_t(arrays, tri_prim, o, d), tri_prim)],
                                num_triangles=arrays.faces.shape[0])
     sh = shade(arrays, st.techniques, o, d, prim, u,
-               _sample_pixels(pixels, st.devices, st.npasses), t, st.split_materials)
+               _sample_pixels(pixels, st.devices, st.npasses), t, st.split_materials,
+               st.densities)
     rays, first = _emitters_first(arrays, jax.lax.optimization_barrier(
-        rays_of(sh, st.techniques, st.eps)), st)
+        rays_of(sh, st.techniques, st.eps, st.densities)), st)
     ro, rd, rt = (jnp.stack([jnp.stack(r[i], -1) if i < 2 else r[i] for r in rays])
                   .astype(jnp.float32) for i in range(3))
     return sh, prim, ro, rd, rt, first
@@ -249,13 +253,15 @@ def _shade_rays(arrays: SceneArrays, cam, seed, pass0, pixels, tri_prim, *, st: 
 
 def _emitters_first(arrays: SceneArrays, rays, st: Static):
     """`(rays, first)`. With `st.emitters_first`, `first[s]` is `(t, prim)`, the nearest
-    emitting triangle or sphere of BSDF slot `s`'s ray (None for the other slots), and that
+    emitting triangle or sphere of closest-hit slot `s`'s ray (BSDF slots, every slot with
+    true densities: `closest_slots`; None for the other slots), and that
     slot's ray stops `2 eps` short of it where it is an emitter (Embree then only tests its
     occlusion), else at 0 (nothing to test). Without: the rays as given and None."""
     if st.emitters_first is None:
         return rays, None
     rows = triangle_rows(arrays.vertices, arrays.faces, st.emitters_first)
-    slots = [s for s, name in enumerate(st.techniques.names) if name == BSDF]
+    slots = [s for s, closest in enumerate(closest_slots(st.techniques, st.densities))
+             if closest]
     inf = jnp.full(rays[0][2].shape, jnp.inf, rays[0][2].dtype)
     hits = closest_hits(rows, arrays.centers, arrays.radii,
                         [(rays[s][0], rays[s][1], inf, None) for s in slots],
@@ -273,11 +279,12 @@ def _evaluate_embree(arrays: SceneArrays, sh, tri_prim, tri_t, tri_blocked, firs
                      st: Static, full=False):
     """Evaluation from Embree's technique-ray triangle hits (`[S, K]`) plus sphere hits;
     `first`: `_shade_rays`' emitter hits, whose occlusion `tri_blocked` then holds."""
-    rays = rays_of(sh, st.techniques, st.eps)
+    rays = rays_of(sh, st.techniques, st.eps, st.densities)
     first = first or (None,) * len(rays)
-    queries = [(o, d, tri_t[s].astype(o.x.dtype), tri_prim[s]) if name == BSDF
+    queries = [(o, d, tri_t[s].astype(o.x.dtype), tri_prim[s]) if closest
                else (o, d, tmax, jnp.where(tri_blocked[s], 0, -1))
-               for s, ((o, d, tmax), name) in enumerate(zip(rays, st.techniques.names))
+               for s, ((o, d, tmax), closest) in enumerate(
+                   zip(rays, closest_slots(st.techniques, st.densities)))
                if first[s] is None]
     found = iter(closest_hits(None, arrays.centers, _technique_geometry(arrays, None, st)[1],
                               queries, num_triangles=arrays.faces.shape[0]))
@@ -288,22 +295,22 @@ def _evaluate_embree(arrays: SceneArrays, sh, tri_prim, tri_t, tri_blocked, firs
     hit_prim = tuple(p for _, p in hits)
     visible = tuple(p < 0 for _, p in hits)
     parts = evaluate(arrays, st.techniques, sh, hit_prim, visible, st.eps,
-                     tuple(t for t, _ in hits))
+                     tuple(t for t, _ in hits), st.densities)
     if full:
         return parts, jnp.stack(hit_prim), jnp.stack(visible)
     return parts
 
 
 @functools.partial(jax.jit, static_argnames=("npasses", "devices", "num_materials",
-                                             "num_lights", "pixels"))
+                                             "num_lights", "pixels", "densities"))
 def _finish(parts, sh, real, *, npasses: int, devices: int, num_materials: int,
-            num_lights: int, pixels: int | None = None):
+            num_lights: int, pixels: int | None = None, densities: str = "split"):
     """Evaluations, emission and `NonFinite` counts, stacked by pass; the histograms count
     the tile's first `real` pixels (the others are padding). With `pixels`, the samples are
     of each pass's first pixels of a tile of that many: the others' camera rays escaped,
     and they get what `evaluate` gives such samples (no value, only their own technique's
     density)."""
-    ev = stack_evaluation(parts)
+    ev = stack_evaluation(parts, densities)
     emission = jnp.stack(sh.emission, -1)
     emission_ok = jnp.all(jnp.isfinite(emission), -1)
     emission = jnp.where(emission_ok[:, None], emission, 0.0)
@@ -353,7 +360,7 @@ def _finish(parts, sh, real, *, npasses: int, devices: int, num_materials: int,
 def _static(p: PreparedScene, npasses: int, devices: int = 1) -> Static:
     return Static(p.techniques, p.tracer.epsilon, p.camera.width, p.camera.height, npasses,
                   devices, p.camera_jitter, p.visibility, p.triangles, p.emitters_first,
-                  p.split_materials)
+                  p.split_materials, p.densities)
 
 
 def _put(like, a, slot_axis=False):
@@ -412,8 +419,9 @@ def _seen_prefix(tracer, o, d, prim, pixels, seen, npasses: int, timing: dict):
 def embree_technique_hits(p: PreparedScene, names, ro, rd, rt, first,
                           call=lambda label, fn, *args: fn(*args)):
     """Embree on the technique rays of `_shade_rays` (host arrays `[S, K, ...]`):
-    `(hit_prim, hit_t, blocked)`, `[S, K]` each. BSDF slots get closest hits, or with `first`
-    the occlusion of the rays that reach an emitter; light slots their occlusion.
+    `(hit_prim, hit_t, blocked)`, `[S, K]` each. Closest-hit slots (`closest_slots`: BSDF
+    slots, every slot with true densities) get closest hits, or with `first` the occlusion
+    of the rays that reach an emitter; the other light slots their occlusion.
     `call(label, fn, *args)` makes each Embree call ("Embree BSDF rays", "Embree shadow
     rays"): the benchmark times them."""
     rays_tracer, ids = p.emitter_tracer or (p.tracer, None)  # technique rays' triangles
@@ -421,13 +429,15 @@ def embree_technique_hits(p: PreparedScene, names, ro, rd, rt, first,
     hit_prim = np.full((len(names), k), -1, np.int32)
     hit_t = np.full((len(names), k), np.inf, np.float32)
     blocked = np.zeros((len(names), k), bool)
-    for s, name in enumerate(names):
-        if name == BSDF and first is not None:  # only the rays that reach an emitter
+    closest = (name == BSDF or p.densities == "true" for name in names)
+    for s, (name, closest) in enumerate(zip(names, closest)):
+        label = "Embree BSDF rays" if name == BSDF else "Embree light rays"
+        if closest and first is not None:  # only the rays that reach an emitter
             reach = np.flatnonzero(rt[s] > 0)
-            blocked[s, reach] = call("Embree BSDF rays", rays_tracer.triangles_occluded,
+            blocked[s, reach] = call(label, rays_tracer.triangles_occluded,
                                      ro[s, reach], rd[s, reach], rt[s, reach])
-        elif name == BSDF:
-            hp, hit_t[s] = call("Embree BSDF rays", rays_tracer.triangle_hits, ro[s], rd[s])
+        elif closest:
+            hp, hit_t[s] = call(label, rays_tracer.triangle_hits, ro[s], rd[s])
             hit_prim[s] = hp if ids is None else np.where(hp >= 0, ids[np.maximum(hp, 0)], -1)
         else:
             blocked[s] = call("Embree shadow rays", rays_tracer.triangles_occluded, ro[s],
@@ -552,7 +562,7 @@ class Pipeline:
         real = jnp.int32(min(self.tile, self.num_pixels - tile * self.tile))
         return _finish(parts, sh, real, npasses=self.st.npasses, devices=self.st.devices,
                        num_materials=a.materials.kind.shape[0], num_lights=a.lights.kind.shape[0],
-                       pixels=self.tile)
+                       pixels=self.tile, densities=self.st.densities)
 
     def _collect(self, handle):
         out, timing = handle.result() if isinstance(handle, Future) else handle
@@ -613,7 +623,7 @@ def trace_pass(p: PreparedScene, arrays: SceneArrays, pixels, seed: int, pass_in
     else:
         (parts, hit_prim, visible), sh, prim = _trace_embree(p, arrays, *args, st, timing,
                                                               full=True)
-    ev = jax.jit(stack_evaluation)(parts)
+    ev = jax.jit(stack_evaluation, static_argnums=1)(parts, p.densities)
     jax.block_until_ready(ev)
     timing["jax"] += time.perf_counter() - start
     return sh, ev, tuple(np.asarray(a) for a in (prim, hit_prim, visible))

@@ -10,7 +10,7 @@ from ..geometry import PerspectiveCamera, RayTracer, Spheres, TriangleMesh, merg
 from ..geometry.inkernel import TriangleLayout, pair_parallelograms
 from . import bsdf as B
 from . import lights as L
-from .integrator import SceneArrays, TechniqueSet
+from .integrator import DENSITIES, TRUE_DENSITIES_MAX_LIGHTS, SceneArrays, TechniqueSet
 from .scene import Scene
 
 INTERSECT = ("auto", "kernel", "embree")
@@ -51,6 +51,7 @@ class PreparedScene:
     # Embree path: the emitting triangles' rows, BSDF rays tested against them first
     emitters_first: TriangleLayout | None = None
     split_materials: bool = False  # see `SPLIT_MAX_SHARE`
+    densities: str = "split"  # `RenderConfig.densities`
 
 
 def _lights_of(shape) -> list:
@@ -109,6 +110,14 @@ def prepare(scene: Scene, config, dtype=jnp.float32) -> PreparedScene:
             groups.append((len(light_list), len(light_list) + 1))
             light_names.append(_shape_name(shape, scene))
             light_list += _lights_of(shape)
+    densities = getattr(config, "densities", "split")
+    if densities not in DENSITIES:
+        raise ValueError(f"densities {densities!r}: expected one of {', '.join(DENSITIES)}")
+    if densities == "true" and len(light_list) > TRUE_DENSITIES_MAX_LIGHTS:
+        raise ValueError(
+            f"densities 'true' sums every light's density at every sample and takes at most "
+            f"{TRUE_DENSITIES_MAX_LIGHTS} lights (one per rectangle, sphere or mesh emitter "
+            f"triangle); scene {scene.name!r} has {len(light_list)}: use densities 'split'")
     table = L.LightTable.from_list(light_list, dtype=dtype)
     techniques = TechniqueSet.build(config.techniques, config.light_selection,
                                     [light.kind for light in light_list], groups)
@@ -157,7 +166,7 @@ def prepare(scene: Scene, config, dtype=jnp.float32) -> PreparedScene:
         tracer, camera, np.asarray(arrays.materials.kind)[prim_material]) <= SPLIT_MAX_SHARE)
     return PreparedScene(tracer, arrays, camera, techniques, in_kernel, material_names,
                          tuple(light_names), config.camera_jitter, config.visibility,
-                         emitter_tracer, triangles, emitters_first, bool(split))
+                         emitter_tracer, triangles, emitters_first, bool(split), densities)
 
 
 def _microfacet_share(tracer: RayTracer, camera: PerspectiveCamera, prim_kind) -> float:

@@ -34,7 +34,7 @@ from .checkpoint import (
     zero_tile,
 )
 from .gradient import fixed_intersection_estimate
-from .integrator import LIGHT_SELECTIONS, zero_floor_problem
+from .integrator import DENSITIES, LIGHT_SELECTIONS, zero_floor_problem
 from .passes import Pipeline, trace_pass
 from .prepare import INTERSECT, PreparedScene, prepare
 from .scene import Scene
@@ -64,6 +64,7 @@ CONFIG_CHECKS = {
     "max_nonfinite": Real(0, 1),
     "camera_jitter": Flag(),
     "visibility": Flag(),
+    "densities": Choice(DENSITIES),
     "selection_training": Integer(1),
     "selection_tile": Integer(1),
     "selection_floor": Real(0, 1, low_open=True),
@@ -96,6 +97,14 @@ class RenderConfig:
     `selection_floor` (0 only next to a light technique of uniform or power selection,
     which samples every light; see `jaxmis.render.selection`).
 
+    `densities` (`integrator.DENSITIES`): the technique densities MIS sees where a ray
+    meets no light or another light first. 'split': first-hit densities, and where the
+    integrand is zero only the drawing technique's (`weights.isolate_zero_samples`); 'true':
+    every technique's density over the sphere of directions (a light technique's summed over
+    every light its ray crosses) and a light sample's integrand the radiance of the first
+    hit along it (light samples trace closest hits; at most
+    `integrator.TRUE_DENSITIES_MAX_LIGHTS` lights). Both are unbiased for every strategy.
+
     Diagnostics (they change the integrand, not only its estimate; both default to on):
 
     - `camera_jitter=False`: one fixed camera sample per pixel, the same in every pass and
@@ -125,6 +134,7 @@ class RenderConfig:
     max_nonfinite: float = 1e-3  # fraction of non-finite samples above which render() raises
     camera_jitter: bool = True  # diagnostics: see above
     visibility: bool = True
+    densities: str = "split"
     selection_training: int = 8  # training passes of light selection 'trained'
     selection_tile: int = 8  # side (pixels) of the tiles sharing a trained pmf; 1: per pixel
     selection_floor: float = 0.1  # weight of the uniform pmf in a trained pmf, in (0, 1]

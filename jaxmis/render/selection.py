@@ -27,7 +27,7 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from .integrator import BSDF
+from .integrator import BSDF, closest_slots
 from .passes import MIN_DEVICE_PIXELS, trace_pass
 from .prepare import PreparedScene
 
@@ -60,9 +60,10 @@ def pass_contributions(prepared: PreparedScene, sh, ev, hit_prim) -> np.ndarray:
     """`[K, L]`: each light's balance-heuristic contribution (luminance) to one pass's
     samples, from `trace_pass`'s shading, evaluation and closest hits."""
     prim_light = np.asarray(prepared.arrays.prim_light)
-    light = np.stack([np.where(hit >= 0, prim_light[np.maximum(hit, 0)], -1) if name == BSDF
+    closest = closest_slots(prepared.techniques, prepared.densities)
+    light = np.stack([np.where(hit >= 0, prim_light[np.maximum(hit, 0)], -1) if closest[s]
                       else np.asarray(sh.light[s])
-                      for s, (name, hit) in enumerate(zip(prepared.techniques.names, hit_prim))],
+                      for s, hit in enumerate(hit_prim)],
                      axis=1)  # [K, S]
     f = np.asarray(ev.f, np.float64) @ LUMINANCE
     total = np.asarray(ev.pdfs, np.float64).sum(-1)
