@@ -38,7 +38,7 @@ sys.path.insert(0, str(ROOT / "tests"))  # the hard scenes (tests/hard_scenes.py
 import hard_scenes as HS  # noqa: E402
 
 from jaxmis import io as jio  # noqa: E402
-from jaxmis.estimators import Optimal, Power  # noqa: E402
+from jaxmis.estimators import Balance, Optimal, Power  # noqa: E402
 from jaxmis.render.builtin import builtin_scene  # noqa: E402
 from jaxmis.render.output import write_render  # noqa: E402
 from jaxmis.render.render import RenderConfig, render  # noqa: E402
@@ -47,7 +47,9 @@ EPS = 1e-2
 VARIANTS = {"full": {}, "fixed-camera": {"camera_jitter": False},
             "unoccluded": {"camera_jitter": False, "visibility": False}}
 METHODS = {"power": (Power(), "split"), "optimal": (Optimal(), "split"),
-           "optimal-true": (Optimal(), "true"), "power-true": (Power(), "true")}
+           "optimal-true": (Optimal(), "true"), "power-true": (Power(), "true"),
+           "balance": (Balance(), "split"), "balance-true": (Balance(), "true")}
+DEFAULT_METHODS = ("power", "optimal", "optimal-true", "power-true")
 BUILTIN = ("room", "tilted", "boards-horizon")
 SETS = {"polygon": ("spherical,parallel", "bsdf,spherical,parallel"),
         "glossy": ("bsdf,spherical,parallel", "spherical,parallel"),
@@ -84,6 +86,8 @@ def main():
     parser.add_argument("--spp", type=int, default=64)
     parser.add_argument("--seeds", type=int, default=4)
     parser.add_argument("--resolution", default="48x36")
+    parser.add_argument("--methods", nargs="+", default=list(DEFAULT_METHODS),
+                        choices=list(METHODS), help="'power' first (the ratios' base)")
     parser.add_argument("--sets", type=int, default=1, help="technique sets per scene (1-2)")
     parser.add_argument("--variants", nargs="+", default=["fixed-camera", "unoccluded"],
                         choices=list(VARIANTS), help="the tables use 'full' if given, else "
@@ -97,7 +101,7 @@ def main():
     for name in args.scenes:
         scene = load(name, width, height)
         sets = SETS.get(name, SETS["polygon"])[:args.sets]
-        steps = len(sets) * len(args.variants) * args.seeds * len(METHODS)
+        steps = len(sets) * len(args.variants) * args.seeds * len(args.methods)
         out = record["scenes"][name] = {}
         with tqdm(total=steps, desc=name, unit="render") as bar:
             for techniques in sets:
@@ -105,10 +109,10 @@ def main():
                 out[techniques] = cell = {}
                 for variant in args.variants:
                     folder = args.out / name / techniques / variant
-                    images = {m: [] for m in METHODS}
-                    times = {m: [] for m in METHODS}
+                    images = {m: [] for m in args.methods}
+                    times = {m: [] for m in args.methods}
                     for seed in range(args.seeds):
-                        order = list(METHODS) if seed % 2 == 0 else list(METHODS)[::-1]
+                        order = args.methods if seed % 2 == 0 else args.methods[::-1]
                         for method in order:
                             strategy, densities = METHODS[method]
                             image, per_pass = run(scene, variant, names, strategy, densities,
@@ -155,8 +159,8 @@ def table(record) -> str:
             if "unoccluded" not in cell or "fixed-camera" not in cell:
                 continue
             fixed, unocc = cell["fixed-camera"], cell["unoccluded"]
-            vis = {m: fixed["relvar"][m] - unocc["relvar"][m] for m in METHODS}
-            for method in METHODS:
+            vis = {m: fixed["relvar"][m] - unocc["relvar"][m] for m in fixed["relvar"]}
+            for method in fixed["relvar"]:
                 ratio = vis[method] / vis["power"] if vis["power"] > 0 else float("nan")
                 lines.append(f"| {scene} | {techniques} | {method} | {fixed['relvar'][method]:.3g}"
                              f" ± {_se(fixed, method):.2g} | {vis[method]:.3g} | "
@@ -172,7 +176,7 @@ def table(record) -> str:
         for techniques, cell in sets.items():
             full = cell[main_variant]
             base = full["relvar"]["power"]
-            for method in METHODS:
+            for method in full["relvar"]:
                 m = full["relvar"][method]
                 cost = float(np.median(np.asarray(full["seconds_per_pass"][method])
                                        / np.asarray(full["seconds_per_pass"]["power"])))

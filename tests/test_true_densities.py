@@ -233,20 +233,24 @@ def test_densities_option_checked_recorded_and_on_the_command_line(tmp_path, cap
     assert main(["render", "boards", "--densities", "exact", "--out", str(out)]) == 2
 
 
-@pytest.mark.parametrize("selection", ["all", "trained", "power"])
+@pytest.mark.parametrize("selection", ["all", "trained", "power", "pairs"])
 @pytest.mark.parametrize("strategy", ["power", "optimal-progressive"])
 def test_true_densities_with_every_light_selection(selection, strategy):
     """`stacked` (two lights, one behind the other) with true densities under light
     selection 'all' (one slot per light: each slot's density sums only its own light's
-    crossings), 'trained' (per-pixel pmfs) and 'power': unbiased against the closed form,
-    |mean error| < 4 se (se from the variance layer over the 1024 replicate pixels)."""
+    crossings), 'trained' (per-pixel pmfs), 'power', and selection pairs (`area@trained`
+    beside `area@uniform`: each slot's density with its own pmf): unbiased against the
+    closed form, |mean error| < 4 se (se from the variance layer over the 1024 replicate
+    pixels)."""
     import hard_scenes as HS
 
     from jaxmis.render.render import RenderConfig, render
 
-    cfg = RenderConfig(strategy=strategy, techniques=("bsdf", "area", "spherical"), spp=64,
-                       seed=2, resolution=(HS.WIDTH, HS.HEIGHT), layers=True,
-                       densities="true", light_selection=selection)
+    techniques = (("bsdf", "area@trained", "area@uniform", "spherical") if selection == "pairs"
+                  else ("bsdf", "area", "spherical"))
+    cfg = RenderConfig(strategy=strategy, techniques=techniques, spp=64, seed=2,
+                       resolution=(HS.WIDTH, HS.HEIGHT), layers=True, densities="true",
+                       light_selection="uniform" if selection == "pairs" else selection)
     result = render(HS.stacked(), cfg, progress=False)
     image = result.image[..., 0].reshape(-1).astype(np.float64)
     variance = result.layers["variance"][..., 0].reshape(-1).astype(np.float64)
