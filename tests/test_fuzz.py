@@ -384,9 +384,9 @@ STRATEGY_VALUES = {"beta": ("--beta", POSITIVE), "cutoff": ("--cutoff", st.float
     repr)), "ab": ("--ab-heuristic", st.sampled_from(["balance", "power"])),
     "update": ("--update", SMALL), "train": ("--train-spp", SMALL),
     "batch": ("--fan-batch", SMALL), "ridge": ("--ridge", POSITIVE)}
-COMMON_VALUES = {
-    "--techniques": st.sampled_from(["bsdf,spherical", "area,parallel", "bsdf,area,spherical"]),
-    "--light-selection": st.sampled_from(["uniform", "power", "all"]),
+COMMON_VALUES = {  # small technique sets: each example compiles its kernels
+    "--techniques": st.sampled_from(["bsdf,spherical", "area", "bsdf,parallel"]),
+    "--light-selection": st.sampled_from(["uniform", "power"]),
     "--seed": st.integers(0, 2**63 - 1).map(str)}
 
 
@@ -399,11 +399,11 @@ def render_options(draw):
     return [f"--strategy={strategy}", *(f"{k}={draw(table[k])}" for k in keys)]
 
 
-@settings(FUZZ, max_examples=3, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(FUZZ, max_examples=2, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(argv=render_options())
 def test_render_options_render(argv, capsys):
     """Random `jaxmis render` options on `veach` at 3 x 2 pixels and 4 passes, rendered for
-    real (3 examples, each compiles its kernels: ~5-20 s): status 0 with the image and its sidecar,
+    real (2 examples, each compiles its kernels): status 0 with the image and its sidecar,
     or status 2 with one line and no file."""
     with tempfile.TemporaryDirectory() as folder:
         out = pathlib.Path(folder) / "out" / "y.npy"

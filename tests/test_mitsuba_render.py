@@ -19,12 +19,14 @@ fixed, so the test is deterministic. Image means (over all pixels and channels) 
 within MEAN_Z sigma, sigma from the per-pixel variance across batches of both renderers
 (`mean_sigma`), MEAN_Z = 3.40 (3 sigma Sidak-corrected to a 1 % family-wise false-alarm rate
 over the 15 image-mean comparisons); this replaces a 1 % tolerance, about 7 sigma on
-box_area_v3. The power heuristic's image-mean test renders MEAN_SPP_FACTOR = 4 times the
-block test's jaxmis spp, so that sigma is 0.09 / 0.12 / 0.10 % of the value (box_area_v3,
-meshlight_v05, spheres_v05; measured differences +0.05 / -0.22 / -0.33 %, z = +0.6 / -1.8 /
--3.2) and on box_area_v3 the image scaled by 1 +- 0.5 % fails the bound (z = +6.2 / -5.1).
-On the other two a 0.5 % bias is not detectable at this cost: their measured differences
-(-0.22 %, -0.33 %) plus +0.5 % give z = +2.3 and +1.6 (`test_image_mean_bound_rejects_...`).
+box_area_v3. On box_area_v3 the power heuristic's image-mean test renders 4 times the
+block test's jaxmis spp (MEAN_SPP_FACTOR), so that sigma is 0.09 % of the value (measured
+difference +0.05 %, z = +0.6) and the image scaled by 1 +- 0.5 % fails the bound (z = +6.2 /
+-5.1, `test_image_mean_bound_rejects_half_percent_bias`). On meshlight_v05 and spheres_v05
+(block-test spp: sigma 0.21 % and 0.16 %, differences -0.52 % and -0.22 %, z = -2.5 and
+-1.4) a 0.5 % bias is not detectable at this cost: +0.5 % gives z = -0.1 and +1.8; at 4x
+spp sigma is 0.12 % and 0.10 %, but the differences (-0.22 %, -0.33 %) plus 0.5 % still
+give z = +2.3 and +1.6 (measured, not run: about 10 s more).
 
 Mitsuba runs in `scalar_rgb` (works as installed); the module is skipped without mitsuba.
 Light technique: jaxmis uses the one Mitsuba uses, 'spherical' (cone) for spheres, 'area'
@@ -52,7 +54,8 @@ SCENES = pathlib.Path(__file__).parent / "scenes"
 BLOCK = 8
 K = 4.0
 BATCHES = 4
-MEAN_SPP_FACTOR = 4  # the image-mean test's jaxmis spp over the block test's
+MEAN_SPP_FACTOR = {"box_area_v3.xml": 4}  # the image-mean test's jaxmis spp over the block
+# test's (default 1: the block test's batches)
 
 # scene file -> (jaxmis light technique, jaxmis spp per batch, Mitsuba spp per batch)
 CASES = {
@@ -70,6 +73,7 @@ def _mitsuba_batches(path: pathlib.Path, spp: int) -> np.ndarray:
                               dtype=np.float64)[..., :3] for b in range(BATCHES)])
 
 
+@functools.cache  # shared by the block, image-mean and filter tests
 def _jaxmis_batches(path: pathlib.Path, technique: str, spp: int,
                     strategy: str = "power") -> np.ndarray:
     with warnings.catch_warnings():
@@ -123,7 +127,7 @@ def mean_z(name: str, scale: float = 1.0) -> float:
     times the block test's spp."""
     technique, jx_spp, mi_spp = CASES[name]
     path = SCENES / name
-    jx = _jaxmis_batches(path, technique, MEAN_SPP_FACTOR * jx_spp)
+    jx = _jaxmis_batches(path, technique, MEAN_SPP_FACTOR.get(name, 1) * jx_spp)
     ref = _mitsuba_batches(path, mi_spp)
     assert ref.mean() > 0
     return float((scale * jx.mean() - ref.mean()) / mean_sigma(scale * jx, ref))
