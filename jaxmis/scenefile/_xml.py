@@ -170,6 +170,7 @@ def _parse_version(s: str, loc: Loc) -> tuple[int, int, int]:
 #: A decimal number as Mitsuba writes them (no `_` separators, no hex, no inf/nan).
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?", re.ASCII)
 _INTEGER = re.compile(r"\s*[+-]?\d+\s*", re.ASCII)
+_NON_FINITE = re.compile(r"[+-]?(?:inf|infinity|nan)", re.IGNORECASE)
 
 
 def _floats(s: str, loc: Loc, what: str, count: int | None = None) -> list[float]:
@@ -178,6 +179,8 @@ def _floats(s: str, loc: Loc, what: str, count: int | None = None) -> list[float
         raise fail(loc, f"{what}: expected {count or 'one or more'} number"
                         f"{'s' * (count != 1)}, got an empty value {s!r}")
     for t in tokens:
+        if _NON_FINITE.fullmatch(t):
+            raise fail(loc, f"{what}: non-finite value in {s!r}")
         if not _NUMBER.fullmatch(t):
             raise fail(loc, f"{what}: could not parse number {t!r} in {s!r}")
     vals = [float(t) for t in tokens]

@@ -24,6 +24,10 @@ Conventions (pbrt-v3, *Physically Based Rendering*, 3rd ed.):
   `Kd = 0` it is exactly jaxmis's `rough_plastic` with black diffuse; otherwise pbrt adds the
   Lambertian term uncoupled, and jaxmis's (Mitsuba's) plastic couples it through the Fresnel
   transmittance: a warning says the diffuse part is approximated.
+- Not matched exactly: pbrt-v3's microfacet masking is the height-correlated Smith
+  `G = 1 / (1 + Λ(wo) + Λ(wi))`; jaxmis (like Mitsuba) uses the separable `G1(wo) G1(wi)`,
+  which is larger by a factor that grows with roughness and at grazing angles (not measured
+  here against pbrt itself; the validation renders the converted scene with Mitsuba).
 
 The integrator: `directlighting` and `path` with `maxdepth` 1 render as jaxmis does; the
 optimal-MIS fork's integrator (`opti_path`/`optimal_path`/...) maps `heuristic` to a strategy
