@@ -200,6 +200,7 @@ def test_sidecar_records_code_and_scene_digests(tmp_path):
     assert code["version"] == "0.1.0"
     assert code["git_commit"] is None or re.fullmatch(r"[0-9a-f]{40}", code["git_commit"])
     assert re.fullmatch(r"[0-9a-f]{64}", stats["scene_digest"])
+    assert "leave out compile_seconds" in stats["timing_note"]
     # the digest covers the mesh an included file names; the scene file's own does not
     obj = tmp_path / "pyramid.obj"
     obj.write_text(obj.read_text().replace("v 0 1.6 0", "v 0 1.7 0"))  # the apex

@@ -44,6 +44,9 @@ __all__ = ["PreparedScene", "RenderConfig", "RenderResult", "fixed_intersection_
            "prepare", "render", "trace_pass"]
 
 MEMORY_FRACTION = 0.5  # of physical memory that buffers may take
+#: What the sidecar's times count (also in `--time`'s help)
+TIMING_NOTE = ("wall_seconds, samples_per_second and a time budget leave out compile_seconds: "
+               "every kernel is compiled on a discarded pass before the clock starts")
 MAX_SIDE = 65536  # pixels per side of the image
 MAX_RIDGE = 1e30  # the renderer's float32 would overflow on larger ridge weights
 
@@ -410,9 +413,8 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
         "light_selection": config.light_selection, "spp": passes, "seed": config.seed,
         "resolution": [cam.width, cam.height], "wall_seconds": wall,
         "samples_per_second": (passes - start_passes) * pixels_total / wall,
-        # wall_seconds and the time budget leave out compile_seconds: every kernel is compiled
-        # on a discarded pass before the clock starts
         "phase_seconds": {**pipeline.timing, **timing}, "compile_seconds": compile_seconds,
+        "timing_note": TIMING_NOTE,
         "intersection": "kernel" if prepared.in_kernel else "embree",
         "passes_per_call": pipeline.passes_per_call,
         # the share of samples shaded (the seen prefixes, see `passes.SEEN_STEPS`), and the
