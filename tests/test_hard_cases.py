@@ -107,11 +107,13 @@ def evaluate(scene: str, techniques: tuple, strategy: E.Strategy, passes=slice(N
     return np.asarray(est.value)[:, 0], np.asarray(est.layers["variance"])[:, 0], reference
 
 
-def jackknifed(scene: str, techniques: tuple, strategy: E.Strategy, densities: str = "split"):
+def jackknifed(scene: str, techniques: tuple, strategy: E.Strategy, densities: str = "split",
+               whole=None):
     """The half-sample jackknife of `strategy` per pixel: 2 F_T - (F_first + F_second) / 2,
-    the halves being the first and the last SPP / 2 passes."""
+    the halves being the first and the last SPP / 2 passes (`whole`: F_T, if evaluated)."""
     half = SPP // 2
-    whole = evaluate(scene, techniques, strategy, densities=densities)[0]
+    if whole is None:
+        whole = evaluate(scene, techniques, strategy, densities=densities)[0]
     first = evaluate(scene, techniques, strategy, slice(None, half), densities)[0]
     second = evaluate(scene, techniques, strategy, slice(half, None), densities)[0]
     return 2 * whole - (first + second) / 2
@@ -144,7 +146,7 @@ def test_strategy_matches_reference(scene, techniques, name, densities):
     if name == "fan":
         return
     if name in CONSISTENT:
-        image = jackknifed(scene, techniques, E.make_strategy(name), densities)
+        image = jackknifed(scene, techniques, E.make_strategy(name), densities, whole=image)
         d = image - reference
         se = d.std(ddof=1) / np.sqrt(d.size)
         label += " (jackknife)"
