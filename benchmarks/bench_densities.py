@@ -4,8 +4,9 @@ crossing densities at every sample.
 
 Per scene and round, `power` and `optimal` with split and true densities render `--spp`
 passes (warm: compile excluded), in an order that alternates between rounds; the table gives
-each method's median time per pass and the median over rounds of its paired ratio to power
-(split). Scenes: `room` (Embree path), `tilted`, `boards-horizon` and the hard test scenes
+each method's fastest time per pass over the rounds and its ratio to power's (split) fastest
+(on a shared machine the minimum is what load least disturbs), and the median over rounds of
+the paired ratios. Scenes: `room` (Embree path), `tilted`, `boards-horizon` and the hard test scenes
 (in-kernel).
 
 Writes `results/bench/densities.{json,md}` (atomically).
@@ -61,20 +62,24 @@ def main():
                     times[method].append(stats["wall_seconds"] / stats["spp"])
         ratios = {m: float(np.median(np.asarray(t) / np.asarray(times["power"])))
                   for m, t in times.items()}
+        fastest = {m: float(np.min(t) / np.min(times["power"])) for m, t in times.items()}
         record["scenes"][name] = {"techniques": techniques, "seconds_per_pass": times,
                                   "median_ratio_to_power": ratios,
+                                  "fastest_ratio_to_power": fastest,
                                   "intersection": stats["intersection"],
                                   "pixels": stats["resolution"]}
-        print(name, {m: f"{v:.3f}" for m, v in ratios.items()}, flush=True)
+        print(name, {m: f"{fastest[m]:.3f} ({v:.3f})" for m, v in ratios.items()}, flush=True)
     record["load_average_end"] = os.getloadavg()
-    lines = [f"Time per pass, {args.spp} spp, median of {args.rounds} alternating rounds; load "
+    lines = [f"Time per pass, {args.spp} spp, fastest of {args.rounds} alternating rounds (its "
+             "ratio to power's fastest; in brackets the median of the paired ratios); load "
              f"average {record['load_average_start'][0]:.1f} at start, "
              f"{record['load_average_end'][0]:.1f} at the end (2 shared cores).", "",
-             "| scene | path | pixels | " + " | ".join(f"{m} ms/pass (ratio)" for m in METHODS)
+             "| scene | path | pixels | " + " | ".join(f"{m} ms/pass" for m in METHODS)
              + " |", "|---|---|---|" + "---|" * len(METHODS)]
     for name, r in record["scenes"].items():
-        cells = [f"{1e3 * np.median(r['seconds_per_pass'][m]):.1f} "
-                 f"({r['median_ratio_to_power'][m]:.2f})" for m in METHODS]
+        cells = [f"{1e3 * np.min(r['seconds_per_pass'][m]):.1f}: "
+                 f"{r['fastest_ratio_to_power'][m]:.2f} ({r['median_ratio_to_power'][m]:.2f})"
+                 for m in METHODS]
         lines.append(f"| {name} | {r['intersection']} | {r['pixels'][0]}x{r['pixels'][1]} | "
                      + " | ".join(cells) + " |")
     write_json(args.out / "densities.json", record)

@@ -10,6 +10,8 @@ with a light, against quadrature and brute force (fixed seeds, float64).
   whose ray crosses the light once, the crossing density equals the sampler's own pdf.
 """
 
+import json
+
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -213,7 +215,7 @@ def test_densities_option_checked_recorded_and_on_the_command_line(tmp_path, cap
     from jaxmis.render.render import RenderConfig
     from jaxmis.render.scene import Scene
 
-    with pytest.raises(ValueError, match="densities: expected one of split, true"):
+    with pytest.raises(ValueError, match="densities: expected one of auto, split, true"):
         RenderConfig(densities="exact")
     many = HS.occluded()
     lights = tuple(HS._light((0.1 * i, 0.0, 1.5), (0.04, 0.04), 1.0)
@@ -221,12 +223,20 @@ def test_densities_option_checked_recorded_and_on_the_command_line(tmp_path, cap
     many = Scene("many", many.sensor, many.shapes + lights)
     with pytest.raises(ValueError, match="at most 16 lights.*has 18"):
         prepare(many, RenderConfig(densities="true"))
-    prepare(many, RenderConfig(densities="split"))
+    assert prepare(many, RenderConfig(densities="split")).densities == "split"
+    # 'auto': true densities up to the limit, else split; the default: split
+    assert prepare(many, RenderConfig(densities="auto")).densities == "split"
+    assert prepare(HS.stacked(), RenderConfig(densities="auto")).densities == "true"
+    assert prepare(HS.stacked(), RenderConfig()).densities == "split"
     out = tmp_path / "x.npy"
     assert main(["render", "boards", "--resolution", "4x4", "--spp", "1", "--quiet",
                  "--densities", "true", "--checkpoint", str(tmp_path / "c"),
                  "--out", str(out)]) == 0
     assert '"densities": "true"' in (tmp_path / "x.npy.json").read_text()
+    assert main(["render", "boards", "--resolution", "4x4", "--spp", "1", "--quiet",
+                 "--densities", "auto", "--out", str(tmp_path / "y.npy")]) == 0
+    sidecar = json.loads((tmp_path / "y.npy.json").read_text())
+    assert sidecar["densities"] == "true" and sidecar["config"]["densities"] == "auto"
     assert main(["render", "boards", "--resolution", "4x4", "--spp", "2", "--quiet",
                  "--resume", str(tmp_path / "c"), "--out", str(out)]) == 2
     assert "densities" in capsys.readouterr().err

@@ -151,7 +151,8 @@ def add_render_parser(subparsers) -> None:
                    help="technique densities where a ray meets no light or another light "
                    "first: 'split' (first-hit; at zero integrand only the drawing technique's) "
                    "or 'true' (over the sphere of directions, every light a ray crosses; "
-                   f"at most {TRUE_DENSITIES_MAX_LIGHTS} lights); default split")
+                   f"at most {TRUE_DENSITIES_MAX_LIGHTS} lights) or 'auto' (true up to "
+                   f"{TRUE_DENSITIES_MAX_LIGHTS} lights, else split); default split")
     p.add_argument("--layers", action="store_true",
                    help="also write per-pixel alpha, weights, variance estimates and "
                    "non-finite sample counts")

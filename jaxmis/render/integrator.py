@@ -46,6 +46,9 @@ TECHNIQUES = (BSDF,) + L.TECHNIQUES
 LIGHT_SELECTIONS = ("uniform", "power", "all", "trained")
 RANDOMS_PER_SLOT = 3
 DENSITIES = ("split", "true")
+#: `RenderConfig.densities` also takes 'auto': 'true' where the scene has at most
+#: `TRUE_DENSITIES_MAX_LIGHTS` lights, else 'split' (see the README)
+DENSITY_OPTIONS = ("auto",) + DENSITIES
 #: densities 'true' sums every light's crossings at every sample: at most this many lights
 #: (one per rectangle, triangle of a mesh emitter or sphere; as many rows as the Embree
 #: path's in-kernel emitter test takes, `prepare.EMITTERS_FIRST_MAX_ROWS`)

@@ -10,7 +10,7 @@ from ..geometry import PerspectiveCamera, RayTracer, Spheres, TriangleMesh, merg
 from ..geometry.inkernel import TriangleLayout, pair_parallelograms
 from . import bsdf as B
 from . import lights as L
-from .integrator import DENSITIES, TRUE_DENSITIES_MAX_LIGHTS, SceneArrays, TechniqueSet
+from .integrator import DENSITY_OPTIONS, TRUE_DENSITIES_MAX_LIGHTS, SceneArrays, TechniqueSet
 from .scene import Scene
 
 INTERSECT = ("auto", "kernel", "embree")
@@ -51,7 +51,7 @@ class PreparedScene:
     # Embree path: the emitting triangles' rows, BSDF rays tested against them first
     emitters_first: TriangleLayout | None = None
     split_materials: bool = False  # see `SPLIT_MAX_SHARE`
-    densities: str = "split"  # `RenderConfig.densities`
+    densities: str = "split"  # `RenderConfig.densities`, 'auto' resolved
 
 
 def _lights_of(shape) -> list:
@@ -111,8 +111,11 @@ def prepare(scene: Scene, config, dtype=jnp.float32) -> PreparedScene:
             light_names.append(_shape_name(shape, scene))
             light_list += _lights_of(shape)
     densities = getattr(config, "densities", "split")
-    if densities not in DENSITIES:
-        raise ValueError(f"densities {densities!r}: expected one of {', '.join(DENSITIES)}")
+    if densities not in DENSITY_OPTIONS:
+        raise ValueError(f"densities {densities!r}: expected one of "
+                         f"{', '.join(DENSITY_OPTIONS)}")
+    if densities == "auto":
+        densities = "true" if len(light_list) <= TRUE_DENSITIES_MAX_LIGHTS else "split"
     if densities == "true" and len(light_list) > TRUE_DENSITIES_MAX_LIGHTS:
         raise ValueError(
             f"densities 'true' sums every light's density at every sample and takes at most "

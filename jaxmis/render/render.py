@@ -34,7 +34,7 @@ from .checkpoint import (
     zero_tile,
 )
 from .gradient import fixed_intersection_estimate
-from .integrator import DENSITIES, LIGHT_SELECTIONS, zero_floor_problem
+from .integrator import DENSITY_OPTIONS, LIGHT_SELECTIONS, zero_floor_problem
 from .passes import Pipeline, trace_pass
 from .prepare import INTERSECT, PreparedScene, prepare
 from .scene import Scene
@@ -67,7 +67,7 @@ CONFIG_CHECKS = {
     "max_nonfinite": Real(0, 1),
     "camera_jitter": Flag(),
     "visibility": Flag(),
-    "densities": Choice(DENSITIES),
+    "densities": Choice(DENSITY_OPTIONS),
     "selection_training": Integer(1),
     "selection_tile": Integer(1),
     "selection_floor": Real(0, 1, low_open=True),
@@ -100,13 +100,15 @@ class RenderConfig:
     `selection_floor` (0 only next to a light technique of uniform or power selection,
     which samples every light; see `jaxmis.render.selection`).
 
-    `densities` (`integrator.DENSITIES`): the technique densities MIS sees where a ray
-    meets no light or another light first. 'split': first-hit densities, and where the
-    integrand is zero only the drawing technique's (`weights.isolate_zero_samples`); 'true':
-    every technique's density over the sphere of directions (a light technique's summed over
-    every light its ray crosses) and a light sample's integrand the radiance of the first
-    hit along it (light samples trace closest hits; at most
-    `integrator.TRUE_DENSITIES_MAX_LIGHTS` lights). Both are unbiased for every strategy.
+    `densities`: the technique densities MIS sees where a ray meets no light or another
+    light first. 'split': first-hit densities, and where the integrand is zero only the
+    drawing technique's (`weights.isolate_zero_samples`); 'true': every technique's density
+    over the sphere of directions (a light technique's summed over every light its ray
+    crosses) and a light sample's integrand the radiance of the first hit along it (light
+    samples trace closest hits; at most `integrator.TRUE_DENSITIES_MAX_LIGHTS` lights);
+    'auto': 'true' where the scene has at most that many lights, else 'split' (the
+    sidecar's `densities` says which). Both are unbiased for every strategy; the default
+    is 'split' (see the README for the measurements and why).
 
     Diagnostics (they change the integrand, not only its estimate; both default to on):
 
@@ -416,6 +418,7 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
         "phase_seconds": {**pipeline.timing, **timing}, "compile_seconds": compile_seconds,
         "timing_note": TIMING_NOTE,
         "intersection": "kernel" if prepared.in_kernel else "embree",
+        "densities": prepared.densities,
         "passes_per_call": pipeline.passes_per_call,
         # the share of samples shaded (the seen prefixes, see `passes.SEEN_STEPS`), and the
         # work items that ran whole because a camera ray outside their prefix hit
