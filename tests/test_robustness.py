@@ -175,6 +175,7 @@ def test_signal_in_a_swallowing_callback_still_stops(tmp_path, capsys, monkeypat
         return 0
 
     monkeypatch.setattr(cli, "_run_toy", fake_toy)
+    monkeypatch.setattr(interrupt, "GRACE_SECONDS", 600.0)  # no watchdog exit of this worker
     status, err = cli_run(capsys, ["toy", "problem.json"])
     assert status == 143 and err[-1] == "jaxmis toy: interrupted (SIGTERM)", err
     assert not out.exists() and list(tmp_path.iterdir()) == []
@@ -197,6 +198,7 @@ def test_sigterm_mid_render_checkpoints_and_resumes(tmp_path, monkeypatch):
             yield res
 
     monkeypatch.setattr(R.Pipeline, "run", signalled)
+    monkeypatch.setattr(interrupt, "GRACE_SECONDS", 600.0)  # no watchdog exit of this worker
     with pytest.raises(interrupt.Interrupted), interrupt.interruptible("render"):
         render(H.sphere_scene(), config, progress=False, checkpoint=ck,
                checkpoint_seconds=math.inf)

@@ -65,6 +65,11 @@ except RuntimeError:
 if jax.config.jax_compilation_cache_dir is None:  # keep compiled kernels across runs
     jax.config.update("jax_compilation_cache_dir", os.environ.get(
         "JAXMIS_COMPILATION_CACHE", os.path.expanduser("~/.cache/jaxmis/xla")))
+if jax.config.jax_compilation_cache_max_size == -1:
+    # An unbounded cache writes its entries in place without a lock, so a process can read
+    # another's half-written kernel and abort (seen with two test workers); a bounded one
+    # locks each read and write (filelock) and evicts the least recently used entries.
+    jax.config.update("jax_compilation_cache_max_size", 4 << 30)
 
 CAMERA_DIMS = 2  # random dimensions 0, 1: the pixel jitter; then 3 per technique slot
 FIXED_JITTER_SEED = seed_word(0)  # `Static.camera_jitter` off: the jitter of seed 0, pass 0
