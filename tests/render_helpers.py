@@ -15,6 +15,8 @@ sub-pixel grid (box filter), so the tiny footprint is accounted for exactly.
   the direction to the centre: E = pi L (r/d)^2 cos(phi)  (= pi L sin^2(theta) cos(phi)).
 """
 
+import dataclasses
+
 import numpy as np
 
 from jaxmis.geometry import PerspectiveCamera, compose, look_at, rectangle, rotate, scale, translate
@@ -119,3 +121,12 @@ def footprint(to_world=CAMERA, sub=16):
 def expected_image(radiance_fn, **kw) -> np.ndarray:
     """Per-pixel expected value [H, W] (grey: the same in every channel)."""
     return radiance_fn(footprint(**kw)).mean(axis=1).reshape(HEIGHT, WIDTH)
+
+
+def dark_scene():
+    """The three closed-form lights and a fourth, above the plane, facing up."""
+    base = rect_scene()
+    away = Shape(LIGHT_MATERIAL, mesh=rectangle(compose(scale([0.3, 0.3, 1.0]),
+                                                        translate((0.0, -1.5, 0.5)))),
+                 rectangle=True, emitter=AreaEmitter(50.0), name="away")
+    return dataclasses.replace(base, shapes=base.shapes + (away,))

@@ -16,11 +16,11 @@ import warnings
 import xml.etree.ElementTree as ET
 from unittest import mock
 
+import hypothesis
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-import hypothesis
 from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 from scipy import integrate

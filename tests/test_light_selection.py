@@ -17,13 +17,11 @@ import pytest
 import render_helpers as H
 
 from jaxmis.cli import main
-from jaxmis.geometry import compose, rectangle, scale, translate
 from jaxmis.render import command
 from jaxmis.render import render as R
 from jaxmis.render import selection as S
 from jaxmis.render.builtin import builtin_scene
 from jaxmis.render.render import RenderConfig, prepare, render
-from jaxmis.render.scene import AreaEmitter, Shape
 
 K_SIGMA = 4.0
 FLOOR = 0.1
@@ -32,21 +30,12 @@ TRAINED = RenderConfig(techniques=("bsdf", "spherical"), light_selection="traine
                        selection_tile=1, selection_floor=FLOOR, seed=5, layers=True)
 
 
-def dark_scene():
-    """The three closed-form lights and a fourth, above the plane, facing up."""
-    base = H.rect_scene()
-    away = Shape(H.LIGHT_MATERIAL, mesh=rectangle(compose(scale([0.3, 0.3, 1.0]),
-                                                          translate((0.0, -1.5, 0.5)))),
-                 rectangle=True, emitter=AreaEmitter(50.0), name="away")
-    return dataclasses.replace(base, shapes=base.shapes + (away,))
-
-
 EXPECTED = H.expected_image(H.rect_radiance)
 
 
 @functools.cache
 def trained_pmf(seed=TRAINED.seed, tile=1, scene="dark"):
-    s = dark_scene() if scene == "dark" else builtin_scene("many-lights", width=16, height=16)
+    s = H.dark_scene() if scene == "dark" else builtin_scene("many-lights", width=16, height=16)
     prepared = prepare(s, dataclasses.replace(TRAINED, seed=seed))
     return S.train_selection(prepared, passes=8, tile=tile, floor=FLOOR, seed=seed,
                              chunk_pixels=1 << 16).pmf
@@ -108,7 +97,7 @@ def test_pmf_reproducible_with_the_seed():
 @functools.cache
 def rendered(strategy="power", intersect="auto", spp=64, **kw):
     cfg = dataclasses.replace(TRAINED, strategy=strategy, spp=spp, intersect=intersect, **kw)
-    return render(dark_scene(), cfg, progress=False)
+    return render(H.dark_scene(), cfg, progress=False)
 
 
 @pytest.mark.parametrize("scale", [1.0, 1.005, 0.995], ids=["as-rendered", "+0.5%", "-0.5%"])
@@ -135,7 +124,7 @@ def test_trained_selection_unbiased(strategy, scale):
 def test_trained_selection_lowers_the_variance():
     """The pmf favours the lights that matter here, so the power heuristic's per-pixel
     variance drops below uniform selection's (same samples otherwise)."""
-    uniform = render(dark_scene(), dataclasses.replace(TRAINED, strategy="power", spp=64,
+    uniform = render(H.dark_scene(), dataclasses.replace(TRAINED, strategy="power", spp=64,
                                                        light_selection="uniform"),
                      progress=False)
     ratio = rendered().layers["variance"].mean() / uniform.layers["variance"].mean()
@@ -159,14 +148,14 @@ def test_trained_agrees_with_uniform_on_many_lights():
 
 def test_resume_equals_straight_render(tmp_path):
     ck = tmp_path / "ck.npz"
-    render(dark_scene(), dataclasses.replace(TRAINED, strategy="optimal", spp=4),
+    render(H.dark_scene(), dataclasses.replace(TRAINED, strategy="optimal", spp=4),
            progress=False, checkpoint=ck)
-    resumed = render(dark_scene(), dataclasses.replace(TRAINED, strategy="optimal", spp=8),
+    resumed = render(H.dark_scene(), dataclasses.replace(TRAINED, strategy="optimal", spp=8),
                      progress=False, resume=ck)
     np.testing.assert_allclose(resumed.image, rendered("optimal", spp=8).image, rtol=1e-6,
                                atol=1e-9)
     with pytest.raises(ValueError, match="scene_digest"):  # another pmf
-        render(dark_scene(), dataclasses.replace(TRAINED, strategy="optimal", spp=8,
+        render(H.dark_scene(), dataclasses.replace(TRAINED, strategy="optimal", spp=8,
                                                  selection_floor=0.2), progress=False, resume=ck)
 
 
@@ -197,17 +186,17 @@ BAD = [
     "training0", "training-float", "tile0", "floor0", "floor-big", "floor-nan", "bsdf-only"])
 def test_bad_options_rejected_before_work(no_work, kw, match):
     with pytest.raises(ValueError, match=match):
-        render(dark_scene(), dataclasses.replace(TRAINED, spp=4, **kw), progress=False)
+        render(H.dark_scene(), dataclasses.replace(TRAINED, spp=4, **kw), progress=False)
 
 
 def test_too_many_lights_rejected(no_work, monkeypatch):
     monkeypatch.setattr(S, "MAX_TRAINED_LIGHTS", 3)
     with pytest.raises(ValueError, match=r"has 4 lights .* at most 3; use 'power'"):
-        render(dark_scene(), dataclasses.replace(TRAINED, spp=4), progress=False)
+        render(H.dark_scene(), dataclasses.replace(TRAINED, spp=4), progress=False)
 
 
 def test_cli_selection_options(tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(command, "load_any_scene", lambda name, params=None: dark_scene())
+    monkeypatch.setattr(command, "load_any_scene", lambda name, params=None: H.dark_scene())
     out = tmp_path / "out.npy"
     common = ["render", "dark", "--spp", "2", "--quiet", "--out", str(out)]
     assert main(common + ["--selection-floor", "0.2"]) == 2

@@ -27,6 +27,7 @@ import numpy as np
 import pytest
 import render_helpers as H
 
+from jaxmis.estimators import Power, make_strategy
 from jaxmis.geometry import look_at
 from jaxmis.render import bsdf as B
 from jaxmis.render import passes
@@ -39,7 +40,6 @@ from jaxmis.render.render import (
     trace_pass,
 )
 from jaxmis.render.scene import AreaEmitter, Scene, Sensor
-from jaxmis.estimators import Power, make_strategy
 
 K_SIGMA = 4.0
 SPP = 64

@@ -32,7 +32,7 @@ import render_helpers as H
 
 from jaxmis.cli import main
 from jaxmis.estimators import Single, make_strategy
-from jaxmis.geometry import PerspectiveCamera, compose, rectangle, scale, translate
+from jaxmis.geometry import PerspectiveCamera
 from jaxmis.render import command
 from jaxmis.render import lights as L
 from jaxmis.render import render as R
@@ -46,7 +46,6 @@ from jaxmis.render.integrator import (
 from jaxmis.render.output import read_exr, write_render
 from jaxmis.render.passes import pass_samples
 from jaxmis.render.render import RenderConfig, check_strategy, prepare, render, trace_pass
-from jaxmis.render.scene import AreaEmitter, Shape
 from jaxmis.render.vec import Vec3
 
 K_SIGMA = 4.0
@@ -71,15 +70,6 @@ def _expected_image(sub=4):
 EXPECTED = _expected_image()
 
 
-def dark_scene():
-    """The three closed-form lights and a fourth, above the plane, facing up."""
-    base = H.rect_scene()
-    away = Shape(H.LIGHT_MATERIAL, mesh=rectangle(compose(scale([0.3, 0.3, 1.0]),
-                                                          translate((0.0, -1.5, 0.5)))),
-                 rectangle=True, emitter=AreaEmitter(50.0), name="away")
-    return dataclasses.replace(base, shapes=base.shapes + (away,))
-
-
 # ------------------------------------------------------------------------------------------
 # 1. unbiased with every strategy
 # ------------------------------------------------------------------------------------------
@@ -98,14 +88,14 @@ def rendered(strategy, spp=None):
     cfg = dataclasses.replace(TRAINED, strategy=make_strategy(strategy,
                                                               **OPTIONS.get(strategy, {})),
                               spp=spp or STRATEGIES[strategy])
-    return render(dark_scene(), cfg, progress=False)
+    return render(H.dark_scene(), cfg, progress=False)
 
 
 def test_trained_pmf_of_floor_zero_misses_contributing_lights():
     """The premise of the unbiasedness tests: with one training pass per pixel, the trained
     pmf is 0 for a light that contributes (light 2, the dimmest) in a good share of the
     pixels, so that only area@uniform samples it there."""
-    prepared = prepare(dark_scene(), dataclasses.replace(TRAINED, spp=1))
+    prepared = prepare(H.dark_scene(), dataclasses.replace(TRAINED, spp=1))
     pmf = R.train_selection(prepared, passes=1, tile=1, floor=0.0, seed=TRAINED.seed,
                             chunk_pixels=1 << 16).pmf
     seen = np.any(pmf != 0.25, axis=1)  # pixels whose training pass saw no light: uniform
@@ -163,7 +153,7 @@ def brute_force_densities(x, w, pixel, pmfs):
     plane (normal +z), summed over every light the ray meets (float64)."""
     dens = np.zeros((len(x), len(DENSITY_SET)))
     dens[:, 0] = np.maximum(w[:, 2], 0) / np.pi  # diffuse BSDF sampling: cos / pi
-    for l, (center, half, _) in enumerate(H.RECT_LIGHTS):
+    for light_id, (center, half, _) in enumerate(H.RECT_LIGHTS):
         center = np.asarray(center, float)
         t = (center[2] - x[:, 2]) / w[:, 2]
         y = x + t[:, None] * w
@@ -177,7 +167,7 @@ def brute_force_densities(x, w, pixel, pmfs):
         for i, (method, sel) in enumerate(technique_pairs(DENSITY_SET, "uniform")):
             if method == "bsdf":
                 continue
-            prob = pmfs[sel][pixel, l] if pmfs[sel].ndim == 2 else pmfs[sel][l]
+            prob = pmfs[sel][pixel, light_id] if pmfs[sel].ndim == 2 else pmfs[sel][light_id]
             dens[:, i] += np.where(hit, prob * (p_area if method == "area" else p_sph), 0)
     return dens
 
@@ -293,13 +283,13 @@ def test_chi2_trained_light_technique(technique):
     light, ok = np.asarray(sh.light[slot]), np.asarray(sh.ok[slot])
     prim_light = np.asarray(prepared.arrays.prim_light)
     observed, prob, coarse_sum = [], [], 0.0
-    for l, (center, half, _) in enumerate(H.RECT_LIGHTS):
+    for light_id, (center, half, _) in enumerate(H.RECT_LIGHTS):
         dom = C.light_plane(L.rectangle(*_rect_args(center, half), 1.0), x)
-        w = jax.tree.map(lambda a: a[ok & (light == l)], sh.directions[slot])
+        w = jax.tree.map(lambda a: a[ok & (light == light_id)], sh.directions[slot])
         bins = np.asarray(C.inverse(3, dom.m, dom.p, w, NU, NV))
         assert np.all(bins < NU * NV), "a sample of light l outside its plane's domain"
         observed.append(np.bincount(bins, minlength=NU * NV))
-        face = int(np.flatnonzero(prim_light == l)[0])
+        face = int(np.flatnonzero(prim_light == light_id)[0])
         fine, coarse = (np.asarray(_bin_probabilities(
             arrays, o, d, prim, pixel, x, dom.m, dom.p, face, center[2], nodes, tech=tech,
             eps=prepared.tracer.epsilon)[slot]).ravel() for nodes in _NODES)
@@ -365,27 +355,27 @@ def test_floor_zero_without_covering_partner_refused(no_work, techniques):
     with pytest.raises(ValueError, match=r"selection_floor: expected a number in \(0, 1\], got "
                                          r"0.0 \(0 only next to a light technique of uniform "
                                          r"or power selection, which samples every light"):
-        render(dark_scene(), dataclasses.replace(TRAINED, techniques=techniques, spp=2),
+        render(H.dark_scene(), dataclasses.replace(TRAINED, techniques=techniques, spp=2),
                progress=False)
 
 
 def test_alpha_layers_labelled_and_resume(tmp_path):
     cfg = dataclasses.replace(TRAINED, strategy="optimal", spp=16)
     ck = tmp_path / "ck.npz"
-    first = render(dark_scene(), cfg, progress=False, checkpoint=ck)
+    first = render(H.dark_scene(), cfg, progress=False, checkpoint=ck)
     write_render(first, tmp_path / "out.exr")
     channels = read_exr(tmp_path / "out.exr")
     assert {"alpha.area@trained", "alpha.area@uniform", "alpha.bsdf"} <= set(channels)
-    resumed = render(dark_scene(), dataclasses.replace(cfg, spp=32), progress=False, resume=ck)
-    straight = render(dark_scene(), dataclasses.replace(cfg, spp=32), progress=False)
+    resumed = render(H.dark_scene(), dataclasses.replace(cfg, spp=32), progress=False, resume=ck)
+    straight = render(H.dark_scene(), dataclasses.replace(cfg, spp=32), progress=False)
     np.testing.assert_allclose(resumed.image, straight.image, rtol=1e-6, atol=1e-9)
     with pytest.raises(ValueError, match="scene_digest"):  # another trained pmf
-        render(dark_scene(), dataclasses.replace(cfg, spp=32, selection_tile=2),
+        render(H.dark_scene(), dataclasses.replace(cfg, spp=32, selection_tile=2),
                progress=False, resume=ck)
 
 
 def test_cli_pairs(tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(command, "load_any_scene", lambda name, params=None: dark_scene())
+    monkeypatch.setattr(command, "load_any_scene", lambda name, params=None: H.dark_scene())
     out = tmp_path / "out.npy"
     common = ["render", "dark", "--quiet", "--out", str(out)]
     cases = [
