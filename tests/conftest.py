@@ -1,13 +1,8 @@
-import os
+import gc
 
 import jax
 import pytest
 from hypothesis import settings
-
-# No persistent compilation cache in the tests' own processes: jaxlib 0.10.2 now and then
-# segfaults deserializing a cached CPU kernel (three test workers crashed so, in
-# `get_executable_and_time`, on this machine). Tests of subprocesses pass their own caches.
-os.environ.setdefault("JAXMIS_COMPILATION_CACHE", "off")
 
 # Tests run in float64 (the renderer casts to float32 where Embree needs it).
 jax.config.update("jax_enable_x64", True)
@@ -23,3 +18,14 @@ settings.load_profile("jaxmis")
 @pytest.fixture
 def key():
     return jax.random.key(20190728)
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _free_compiled_kernels():
+    """Drop every compiled kernel after each test module. Each XLA:CPU executable keeps about
+    3 memory maps (measured: 300 small kernels, 423 -> 1391 maps; 497 after
+    `jax.clear_caches()`), and a worker of the whole suite passed Linux's 65,530 maps per
+    process (`vm.max_map_count`), after which XLA aborted or segfaulted inside a compile."""
+    yield
+    jax.clear_caches()
+    gc.collect()

@@ -62,15 +62,9 @@ try:  # one CPU device per core (only possible before JAX's backends start)
     jax.config.update("jax_num_cpu_devices", len(os.sched_getaffinity(0)))
 except RuntimeError:
     pass
-CACHE_DIR = os.environ.get("JAXMIS_COMPILATION_CACHE", os.path.expanduser("~/.cache/jaxmis/xla"))
-if jax.config.jax_compilation_cache_dir is None and CACHE_DIR != "off":
-    # keep compiled kernels across runs ('off': compile in every process; the test suite does,
-    # since jaxlib 0.10.2 now and then crashes deserializing a cached CPU kernel)
-    jax.config.update("jax_compilation_cache_dir", CACHE_DIR)
-if jax.config.jax_compilation_cache_max_size == -1:
-    # An unbounded cache writes its entries in place without a lock; a bounded one locks each
-    # read and write (filelock) and evicts the least recently used entries.
-    jax.config.update("jax_compilation_cache_max_size", 4 << 30)
+if jax.config.jax_compilation_cache_dir is None:  # keep compiled kernels across runs
+    jax.config.update("jax_compilation_cache_dir", os.environ.get(
+        "JAXMIS_COMPILATION_CACHE", os.path.expanduser("~/.cache/jaxmis/xla")))
 
 CAMERA_DIMS = 2  # random dimensions 0, 1: the pixel jitter; then 3 per technique slot
 FIXED_JITTER_SEED = seed_word(0)  # `Static.camera_jitter` off: the jitter of seed 0, pass 0
