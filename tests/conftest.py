@@ -20,6 +20,18 @@ def key():
     return jax.random.key(20190728)
 
 
+@pytest.fixture
+def no_work(monkeypatch):
+    """Fail if a render pass or a selection training starts: errors must come before any
+    work."""
+    from jaxmis.render import render as R
+
+    def trap(*a, **k):
+        raise AssertionError("work started before the input was rejected")
+    monkeypatch.setattr(R, "Pipeline", trap)
+    monkeypatch.setattr(R, "train_selection", trap)
+
+
 @pytest.fixture(autouse=True, scope="module")
 def _free_compiled_kernels():
     """Drop every compiled kernel after each test module. Each XLA:CPU executable keeps about

@@ -18,7 +18,6 @@ import render_helpers as H
 
 from jaxmis.cli import main
 from jaxmis.render import command
-from jaxmis.render import render as R
 from jaxmis.render import selection as S
 from jaxmis.render.builtin import builtin_scene
 from jaxmis.render.render import RenderConfig, prepare, render
@@ -125,7 +124,7 @@ def test_trained_selection_lowers_the_variance():
     """The pmf favours the lights that matter here, so the power heuristic's per-pixel
     variance drops below uniform selection's (same samples otherwise)."""
     uniform = render(H.dark_scene(), dataclasses.replace(TRAINED, strategy="power", spp=64,
-                                                       light_selection="uniform"),
+                                                         light_selection="uniform"),
                      progress=False)
     ratio = rendered().layers["variance"].mean() / uniform.layers["variance"].mean()
     assert ratio < 0.7, ratio
@@ -156,20 +155,12 @@ def test_resume_equals_straight_render(tmp_path):
                                atol=1e-9)
     with pytest.raises(ValueError, match="scene_digest"):  # another pmf
         render(H.dark_scene(), dataclasses.replace(TRAINED, strategy="optimal", spp=8,
-                                                 selection_floor=0.2), progress=False, resume=ck)
+                                                   selection_floor=0.2), progress=False, resume=ck)
 
 
 # ------------------------------------------------------------------------------------------
 # 3. bad options
 # ------------------------------------------------------------------------------------------
-
-@pytest.fixture
-def no_work(monkeypatch):
-    def trap(*a, **k):
-        raise AssertionError("work started before the input was rejected")
-    monkeypatch.setattr(R, "Pipeline", trap)
-    monkeypatch.setattr(R, "train_selection", trap)
-
 
 BAD = [
     (dict(selection_training=0), r"selection_training: expected an integer in \[1, \d+\], got 0"),

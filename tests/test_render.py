@@ -31,7 +31,6 @@ from jaxmis.estimators import Power, make_strategy
 from jaxmis.geometry import look_at
 from jaxmis.render import bsdf as B
 from jaxmis.render import passes
-from jaxmis.render import render as R
 from jaxmis.render.render import (
     RenderConfig,
     fixed_intersection_estimate,
@@ -453,14 +452,6 @@ def test_image_independent_of_tiling_and_threads(intersect, monkeypatch):
 # ------------------------------------------------------------------------------------------
 # 5. bad input and non-finite samples
 # ------------------------------------------------------------------------------------------
-
-
-@pytest.fixture
-def no_work(monkeypatch):
-    """Fail if a render pass starts: errors must come before any work."""
-    def trap(*a, **k):
-        raise AssertionError("a render pass started before the input was rejected")
-    monkeypatch.setattr(R, "Pipeline", trap)
 
 
 NO_LIGHTS = Scene("dark", H.sensor(), (H.plane(),))

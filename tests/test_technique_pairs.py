@@ -341,14 +341,6 @@ def test_bad_pairs_refused(techniques, selection, match):
         TechniqueSet.build(techniques, selection, [L.RECTANGLE] * 2)
 
 
-@pytest.fixture
-def no_work(monkeypatch):
-    def trap(*a, **k):
-        raise AssertionError("work started before the input was rejected")
-    monkeypatch.setattr(R, "Pipeline", trap)
-    monkeypatch.setattr(R, "train_selection", trap)
-
-
 @pytest.mark.parametrize("techniques", [("bsdf", "area@trained"),
                                         ("area@trained", "spherical@trained")])
 def test_floor_zero_without_covering_partner_refused(no_work, techniques):

@@ -182,8 +182,8 @@ def check_config(config: RenderConfig) -> dict:
     if zero_floor:
         problem = zero_floor_problem(techniques, values["light_selection"])
         if problem:
-            raise ValueError(f"selection_floor: expected {CONFIG_CHECKS['selection_floor'].expected}"
-                             f", got {floor!r} ({problem})")
+            expected = CONFIG_CHECKS["selection_floor"].expected
+            raise ValueError(f"selection_floor: expected {expected}, got {floor!r} ({problem})")
         values["selection_floor"] = 0.0
     if values["spp"] is not None and values["time_budget"] is not None:
         raise ValueError("give spp or time_budget, not both")
