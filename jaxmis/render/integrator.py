@@ -47,7 +47,7 @@ LIGHT_SELECTIONS = ("uniform", "power", "all", "trained")
 RANDOMS_PER_SLOT = 3
 DENSITIES = ("split", "true")
 #: `RenderConfig.densities` also takes 'auto': 'true' where the scene has at most
-#: `TRUE_DENSITIES_MAX_LIGHTS` lights, else 'split' (see the README)
+#: `TRUE_DENSITIES_MAX_LIGHTS` lights, else 'split' (see docs/densities.md)
 DENSITY_OPTIONS = ("auto",) + DENSITIES
 #: densities 'true' sums every light's crossings at every sample: at most this many lights
 #: (one per rectangle, triangle of a mesh emitter or sphere), where that costs at most ~1.25x

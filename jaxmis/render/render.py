@@ -112,7 +112,7 @@ class RenderConfig:
     samples trace closest hits; at most `integrator.TRUE_DENSITIES_MAX_LIGHTS` lights);
     'auto': 'true' where the scene has at most that many lights, else 'split' (the
     sidecar's `densities` says which). Both are unbiased for every strategy; the default
-    is 'auto' (see the README for the measurements and why).
+    is 'auto' (see docs/densities.md for the measurements and why).
 
     Diagnostics (they change the integrand, not only its estimate; both default to on):
 
