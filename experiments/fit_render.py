@@ -49,31 +49,22 @@ def gather(prepared, pixels, seed, passes):
     return jnp.asarray(p), jnp.asarray(f)
 
 
-def heuristic_rgb(p, f, weight_fn):
-    n = p.shape[-1]
-    g = estimators.sample_factors(p, jnp.arange(n), np.ones(n), weight_fn)  # [K, P, S]
-    return jnp.einsum("kts,ktsc->kc", g, f) / p.shape[1]
-
-
-@jax.jit
-def closed_form(p, f):
-    n = p.shape[-1]
-    A, b = solve.accumulate_system(p, f, jnp.arange(n), np.ones(n))
-    sol = solve.solve_alpha(A.sum(1), b.sum(1))
-    failed = (sol.status == solve.SolveStatus.FAILED)[:, None]
-    return jnp.where(failed, heuristic_rgb(p, f, weights.balance), sol.alpha.sum(1)), sol.status
-
-
-def fan(p, f, batch=4):
-    k, passes, s, n = p.shape
-    pb = p.reshape(k, passes // batch, batch * s, n)
-    fb = f.reshape(k, passes // batch, batch * s, 3)
-    return jnp.stack([solve.fan_ridge(pb, fb[..., c], np.ones(n) * batch) for c in range(3)], -1)
+def combined(strategy, p, f):
+    """The library's `strategy` over the passes: `Estimate` with value [K, 3]."""
+    return estimators.run(strategy, p, f, (1,) * p.shape[-1])
 
 
 def methods(n):
-    """{method: jitted fn(p, f) -> (image [K, 3], status or None)} for `n` techniques."""
+    """{method: jitted fn(p, f) -> (image [K, 3], status or None)} for `n` techniques; the
+    fixed and closed-form combinations are the library's strategies (`jaxmis.estimators`),
+    the fitted ones weight functions of the fits (`jaxmis.fit`)."""
     ones = np.ones(n)
+
+    def strategy(chosen, status=False):
+        def run(p, f):
+            est = combined(chosen, p, f)
+            return est.value, (est.layers["status"] if status else None)
+        return jax.jit(run)
 
     def fitted_alpha(method):
         def run(p, f):
@@ -84,24 +75,24 @@ def methods(n):
     @jax.jit
     def power_fit(p, f):
         result = fit.fit_power(fit.sample_nodes(p, f, ones))
-        beta = result.value[:, None, None, None]
-        return heuristic_rgb(p, f, lambda q, m: weights.power(q, m, beta)), result.status
+        beta = result.value[:, None, None]  # per pixel, over one pass's [K, S, N] densities
+        fitted = estimators.WeightFunction(lambda q, m: weights.power(q, m, beta))
+        return combined(fitted, p, f).value, result.status
 
     @jax.jit
     def learned_fit(p, f):
         result = fit.fit_learned(fit.sample_nodes(p, f, ones))
-        w = jax.vmap(lambda q, params: fit.learned_weights(q, ones, params))(p, result.value)
-        own = w[:, :, jnp.arange(n), jnp.arange(n)]
-        g = weights._safe_divide(own, p[:, :, jnp.arange(n), jnp.arange(n)])
-        return jnp.einsum("kts,ktsc->kc", g, f) / p.shape[1], result.status
+        per_pixel = jax.vmap(fit.learned_weights, in_axes=(0, None, 0))
+        fitted = estimators.WeightFunction(lambda q, m: per_pixel(q, m, result.value))
+        return combined(fitted, p, f).value, result.status
 
     return {
-        "balance": jax.jit(lambda p, f: (heuristic_rgb(p, f, weights.balance), None)),
-        "power (β=2)": jax.jit(lambda p, f: (heuristic_rgb(p, f, weights.power), None)),
+        "balance": strategy(estimators.Balance()),
+        "power (β=2)": strategy(estimators.Power(2.0)),
         "power, fitted β per pixel": power_fit,
         "learned family, fitted per pixel": learned_fit,
-        "Fan et al. (batches of 4 passes)": jax.jit(lambda p, f: (fan(p, f), None)),
-        "closed-form α (solve_alpha)": closed_form,
+        "Fan et al. (batches of 4 passes)": strategy(estimators.Fan(batch=4, ridge=1.0)),
+        "closed-form α (solve_alpha)": strategy(estimators.Optimal(), status=True),
         "fitted α, BFGS per pixel": fitted_alpha("bfgs"),
         "fitted α, Levenberg–Marquardt per pixel": fitted_alpha("levenberg_marquardt"),
     }
@@ -136,7 +127,7 @@ def main(argv=None):
         chunk = 64
         for offset in range(0, args.reference_passes, chunk):
             p, f = gather(prepared, pixels, args.seed + 10_000 + offset, chunk)
-            reference += np.asarray(heuristic_rgb(p, f, weights.balance)) * chunk
+            reference += np.asarray(combined(estimators.Balance(), p, f).value) * chunk
         reference /= args.reference_passes
         combine = methods(len(techniques))
         results = {name: {"relmse": [], "seconds": [], "status": {}} for name in combine}

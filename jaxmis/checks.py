@@ -4,14 +4,18 @@ values and refuse the others with the same words.
 A check is an object with `check(value)` (a Python value: returns it normalized, raises
 `ValueError("expected ..., got ...")`) and `parse(text)` (a command-line string: the same
 check after conversion). `field(name, value, check)` prefixes the field's name; the command
-line wraps `parse` in `argtype`, which argparse prefixes with the option's name.
+line wraps `parse` in `argtype`, which argparse prefixes with the option's name; `integer`,
+`real` and `output_file` are the argparse types the subcommands share (`jaxmis.cli`,
+`jaxmis.render.command`).
 """
 
 import argparse
 import dataclasses
 import math
 import numbers
+import os
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 MAX_INT = 2**31 - 1  # counts (passes, repetitions, ...) stay within int32 in jitted code
@@ -170,3 +174,25 @@ def argtype(check) -> Callable[[str], Any]:
             raise argparse.ArgumentTypeError(str(error)) from None
 
     return parse
+
+
+def integer(low: int, high: int = MAX_INT):
+    """An argparse type: an integer in [low, high]."""
+    return argtype(Integer(low, high))
+
+
+def real(low: float, high: float = math.inf, *, low_open: bool = False):
+    """An argparse type: a finite number in [low, high] (`low_open`: in (low, high])."""
+    return argtype(Real(low, high, low_open))
+
+
+def output_file(text: str) -> Path:
+    """An argparse type: a file that can be written (its folder is created if needed)."""
+    path = Path(text)
+    if not text or path.is_dir():
+        raise argparse.ArgumentTypeError(f"expected a file name, got the folder {text!r}")
+    folder = next(p for p in path.absolute().parents if p.exists())
+    if not folder.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
+        raise argparse.ArgumentTypeError(f"cannot write {text!r}: {folder} is not a writable "
+                                         "folder")
+    return path

@@ -17,7 +17,7 @@ import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
-from .checks import MAX_BETA, MAX_INT, MAX_SEED, Integer, Real, argtype
+from .checks import MAX_BETA, MAX_SEED, integer, output_file, real
 from .interrupt import Interrupted, check, end_process, interruptible, message
 
 COMMANDS = []
@@ -28,28 +28,6 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message):
         self.exit(2, f"{self.prog}: {message}\n")
-
-
-def integer(low: int, high: int = MAX_INT):
-    """An argparse type: an integer in [low, high]."""
-    return argtype(Integer(low, high))
-
-
-def real(low: float, high: float = math.inf, *, low_open: bool = False):
-    """An argparse type: a finite number in [low, high] (`low_open`: in (low, high])."""
-    return argtype(Real(low, high, low_open))
-
-
-def output_file(text: str) -> Path:
-    """An argparse type: a file that can be written (its folder is created if needed)."""
-    path = Path(text)
-    if not text or path.is_dir():
-        raise argparse.ArgumentTypeError(f"expected a file name, got the folder {text!r}")
-    folder = next(p for p in path.absolute().parents if p.exists())
-    if not folder.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
-        raise argparse.ArgumentTypeError(f"cannot write {text!r}: {folder} is not a writable "
-                                         "folder")
-    return path
 
 
 def _command(add):

@@ -5,8 +5,7 @@ import sys
 from pathlib import Path
 
 from .. import io
-from ..checks import argtype
-from ..cli import output_file, real
+from ..checks import argtype, output_file, real
 from ..estimators import STRATEGIES, make_strategy, strategy_options
 from .integrator import (
     TECHNIQUES,
