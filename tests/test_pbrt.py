@@ -198,3 +198,43 @@ def test_per_technique_light_selection_maps_to_technique_at_selection(tmp_path):
     options = load_pbrt(p).options
     assert options["techniques"] == ("bsdf", "area@uniform", "spherical@power")
     assert RenderConfig(**options).techniques == options["techniques"]
+
+
+@pytest.mark.parametrize("integrator,max_depth", [
+    ('Integrator "path" "integer maxdepth" [ 3 ]', 4),  # pbrt's bounces + 1 = Mitsuba's
+    ('Integrator "opath" "integer maxdepth" [ 1 ] "integer SS" 1', None),  # direct
+    ('Integrator "directlighting" "integer maxdepth" [ 4 ]', None),
+    ("", 6),  # pbrt-v3's default: path, maxdepth 5
+])
+def test_integrator_depth_maps_to_the_path_tracer(tmp_path, integrator, max_depth):
+    from jaxmis.mitsuba import load_scene
+
+    p = tmp_path / "d.pbrt"
+    p.write_text(f'{integrator}\nCamera "perspective"\nWorldBegin\nShape "sphere"\nWorldEnd\n')
+    scene = load_pbrt(p).scene
+    assert (scene.integrator.max_depth if scene.integrator else None) == max_depth
+    save_scene(scene, tmp_path / "d.xml")  # the export keeps it, for Mitsuba
+    assert load_scene(tmp_path / "d.xml").integrator == scene.integrator
+
+
+def test_cli_applies_the_integrator_options(tmp_path, monkeypatch):
+    """`jaxmis render FILE.pbrt` renders with the strategy, techniques and light selection
+    the file's optimal-MIS integrator maps to; the command line's choices win."""
+    from jaxmis.cli import main
+    from jaxmis.render import command
+
+    class Started(Exception):
+        pass
+
+    def capture(scene, config, **kwargs):
+        raise Started(config)
+
+    monkeypatch.setattr(command, "render", capture)
+    for extra, strategy, techniques in (([], "optimal", ("bsdf", "area")),
+                                        (["--strategy", "power", "--techniques", "bsdf"],
+                                         "power", ("bsdf",))):
+        with pytest.raises(Started) as started:
+            main(["render", str(BOX), "--quiet", *extra, "--out", str(tmp_path / "o.npy")])
+        config = started.value.args[0]
+        assert (config.strategy.name, config.techniques, config.light_selection) == (
+            strategy, techniques, "uniform")

@@ -43,6 +43,22 @@ def load_any_scene(name: str, params: dict[str, str] | None = None) -> Scene:
                      "and not a .xml (Mitsuba) or .pbrt (pbrt-v3) scene file")
 
 
+#: `jaxmis render`'s choices where neither the command line nor the scene file makes them
+RENDER_DEFAULTS = {"strategy": "power", "techniques": ("bsdf", "spherical"),
+                   "light_selection": "uniform"}
+
+
+def _pbrt_scene(args):
+    """A pbrt file's scene and the options its integrator maps to (`RENDER_DEFAULTS`'
+    keys), or None for other scenes."""
+    if not args.scene.lower().endswith(".pbrt") or args.scene_params:
+        return None  # (-D on a pbrt file: load_any_scene refuses it)
+    from ..scenefile.pbrt import load_pbrt
+
+    loaded = load_pbrt(args.scene)
+    return loaded.scene, {k: v for k, v in loaded.options.items() if k in RENDER_DEFAULTS}
+
+
 def _output(text: str) -> Path:
     try:
         return check_output_path(output_file(text))
@@ -104,13 +120,14 @@ def add_render_parser(subparsers) -> None:
     p.add_argument("-D", dest="scene_params", type=_scene_param, action="append", default=[],
                    metavar="NAME=VALUE", help="a value for the scene file's $NAME parameter "
                    "(overrides its <default>; like mitsuba -D); repeatable")
-    p.add_argument("--strategy", default="power", choices=STRATEGIES)
-    p.add_argument("--techniques", type=_techniques, default=("bsdf", "spherical"),
-                   help=f"comma-separated, of {', '.join(TECHNIQUES)} (default bsdf,spherical); "
-                   "a light technique may carry its own light selection: area@trained, "
-                   "area@uniform, spherical@power")
-    p.add_argument("--light-selection", default="uniform",
-                   choices=CONFIG_CHECKS["light_selection"].values)
+    p.add_argument("--strategy", choices=STRATEGIES,
+                   help="default: a pbrt file's optimal-MIS integrator's heuristic, else power")
+    p.add_argument("--techniques", type=_techniques,
+                   help=f"comma-separated, of {', '.join(TECHNIQUES)} (default: a pbrt file's "
+                   "optimal-MIS techniques, else bsdf,spherical); a light technique may carry "
+                   "its own light selection: area@trained, area@uniform, spherical@power")
+    p.add_argument("--light-selection", choices=CONFIG_CHECKS["light_selection"].values,
+                   help="default: a pbrt file's lightsamplestrategy, else uniform")
     # trained-selection options (None: RenderConfig's default)
     p.add_argument("--selection-training", type=argtype(CONFIG_CHECKS["selection_training"]),
                    help="trained selection: training passes, discarded (default 8)")
@@ -214,6 +231,10 @@ def check_distinct_outputs(args) -> None:
 
 def _render(args) -> int:
     check_distinct_outputs(args)
+    pbrt = _pbrt_scene(args)
+    for name, value in {**RENDER_DEFAULTS, **(pbrt[1] if pbrt else {})}.items():
+        if getattr(args, name) is None:  # the command line's choice wins
+            setattr(args, name, value)
     options = {k: getattr(args, k) for k in STRATEGY_OPTIONS if getattr(args, k) is not None}
     foreign = [STRATEGY_OPTIONS[k] for k in options if k not in strategy_options(args.strategy)]
     if foreign:
@@ -236,7 +257,7 @@ def _render(args) -> int:
         max_nonfinite=args.max_nonfinite, camera_jitter=args.camera_jitter,
         visibility=args.visibility, densities=args.densities, integrator=args.integrator,
         max_depth=args.max_depth, rr_depth=args.rr_depth, **selection)
-    scene = load_any_scene(args.scene, dict(args.scene_params))
+    scene = pbrt[0] if pbrt else load_any_scene(args.scene, dict(args.scene_params))
     result = render(scene, config, progress=not args.quiet, checkpoint=args.checkpoint,
                     checkpoint_seconds=args.checkpoint_every, resume=args.resume)
     scene_config = {"scene": args.scene, "scene_params": dict(args.scene_params)}

@@ -101,15 +101,25 @@ def _rfilter(stddev: float) -> list[str]:
             "            </rfilter>"]
 
 
+def _integrator(path) -> list[str]:
+    if path is None:
+        return ['    <integrator type="direct"/>']
+    return ['    <integrator type="path">',
+            f'        <integer name="max_depth" value="{int(path.max_depth)}"/>',
+            f'        <integer name="rr_depth" value="{int(path.rr_depth)}"/>',
+            "    </integrator>"]
+
+
 def save_scene(scene: Scene, path: str | os.PathLike) -> None:
     """Write `scene` as a Mitsuba 3 XML file (version 3.0.0, snake_case).
 
     Spheres and rectangles (`Shape.rectangle`) are written as Mitsuba's analytic shapes; other
     meshes as binary PLY files in `meshes/` beside the XML file (with `face_normals=true`, as
     jaxmis shades with face normals). Materials are written once each, with ids, and
-    referenced. The sensor gets a box reconstruction filter and the sample count as its
-    `independent` sampler's `sample_count`; the integrator is `direct`.
-    `load_scene(path)` gives back the same geometry, materials, lights and camera.
+    referenced. The sensor gets the scene's reconstruction filter and the sample count as its
+    `independent` sampler's `sample_count`; the integrator is the scene's `path`
+    (`Scene.integrator`: `max_depth`, `rr_depth`), else `direct`.
+    `load_scene(path)` gives back the same geometry, materials, lights, camera and integrator.
     """
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path))
@@ -118,7 +128,7 @@ def save_scene(scene: Scene, path: str | os.PathLike) -> None:
     out = ['<?xml version="1.0" encoding="utf-8"?>',
            f"<!-- jaxmis scene {scene.name!r}, written by jaxmis.mitsuba.save_scene -->",
            '<scene version="3.0.0">',
-           '    <integrator type="direct"/>',
+           *_integrator(scene.integrator),
            "",
            '    <sensor type="perspective">',
            f'        <float name="fov" value="{_num(s.fov)}"/>',

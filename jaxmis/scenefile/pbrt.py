@@ -29,8 +29,11 @@ Conventions (pbrt-v3, *Physically Based Rendering*, 3rd ed.):
   which is larger by a factor that grows with roughness and at grazing angles (not measured
   here against pbrt itself; the validation renders the converted scene with Mitsuba).
 
-The integrator: `directlighting` and `path` with `maxdepth` 1 render as jaxmis does; the
-optimal-MIS fork's integrator (`opti_path`/`optimal_path`/...) maps `heuristic` to a strategy
+The integrator: `directlighting` renders direct illumination; `path` and the optimal-MIS fork's
+`opath` with `maxdepth` N (pbrt's bounces, default 5) render with jaxmis's path tracer at
+Mitsuba's `max_depth` N + 1 (`Scene.integrator`; N = 1 is direct illumination, the same
+image; Russian roulette as Mitsuba's, which leaves the expected image unchanged). `opath`
+(also accepted as `opti_path`/`optimal_path`/...) maps `heuristic` to a strategy
 and its technique counts (`BSDF`, `Li`, `SS`, `SP`, `PP`, also with their own light
 selection, `uniform-Li` → `area@uniform`) to techniques where jaxmis has them
 (`PbrtScene.options`, keyword arguments of `RenderConfig`); the rest is refused by name.
@@ -48,7 +51,7 @@ import numpy as np
 from ..geometry import mesh as M
 from ..geometry import transform as T
 from ..render import bsdf as B
-from ..render.scene import AreaEmitter, Scene, Sensor, Shape
+from ..render.scene import AreaEmitter, PathIntegrator, Scene, Sensor, Shape
 from ._tables import CONDUCTORS
 from ._xml import Loc, SceneFileError, fail, warn
 
@@ -525,28 +528,31 @@ _HEURISTICS = {"balance": "balance", "power": "power", "cutoff": "cutoff",
 _TECHNIQUES = {"BSDF": "bsdf", "Li": "area", "SS": "spherical", "SP": "spherical",
                "PP": "parallel"}
 _LIGHT_STRATEGIES = ("uniform", "power")
+#: The optimal-MIS integrator's names: `opath` in the fork's test scenes, then older spellings.
+_OPTIMAL_MIS_NAMES = ("opath", "opti_path", "optimal_path", "path_opti", "optipath", "optmis")
 
 
-def _integrator_options(integrator) -> dict:
-    if integrator is None:  # pbrt-v3's default is "path" (maxdepth 5)
-        return {}
+def _integrator_options(integrator) -> tuple[dict, PathIntegrator | None]:
+    """The `RenderConfig` keywords the file's integrator maps to, and its path integrator
+    (None: direct illumination)."""
+    if integrator is None:  # pbrt-v3's default: "path" with maxdepth 5
+        return {}, PathIntegrator(max_depth=6)
     kind, p, loc = integrator
     what = p.what
     depth = int(p.number("maxdepth", 5))
+    if depth < 0:
+        raise fail(p.loc_of("maxdepth"), f"{what}: maxdepth={depth}: expected a number of "
+                                         "bounces >= 0")
+    path = None if depth == 1 else PathIntegrator(max_depth=depth + 1)
     if kind in ("directlighting",):
         p.done(ignored=("maxdepth", "strategy"))
-        return {}
+        return {}, None
     if kind == "path":
-        if depth != 1:
-            warn(loc, f"{what}: maxdepth={depth}: jaxmis has no path tracer and renders direct "
-                      "illumination only (pbrt's path with maxdepth 1)")
         p.done(ignored=("rrthreshold", "lightsamplestrategy"))
-        return {}
-    if kind not in ("opti_path", "optimal_path", "path_opti", "optipath", "optmis"):
+        return {}, path
+    if kind not in _OPTIMAL_MIS_NAMES:
         raise fail(loc, f"Integrator {kind!r} is not supported (supported: directlighting, "
-                        "path, and the optimal-MIS path integrator)")
-    if depth != 1:
-        warn(loc, f"{what}: maxdepth={depth}: jaxmis renders direct illumination only")
+                        f"path, and the optimal-MIS path integrator {_OPTIMAL_MIS_NAMES[0]!r})")
     options = {}
     h = p.get("heuristic", ("string",), "balance")
     if h not in _HEURISTICS:
@@ -586,7 +592,7 @@ def _integrator_options(integrator) -> dict:
         raise fail(p.loc_of("conservative"), f"{what}: conservative=false (skipping zero "
                                              "samples) is not supported")
     p.done(ignored=("maxdepth", "pixelbounds"))
-    return options
+    return options, path
 
 
 # ------------------------------------------------------------------------ entry point
@@ -637,7 +643,7 @@ def load_pbrt(path: str | os.PathLike) -> PbrtScene:
         if kind != "box" or fp.number("xwidth", 0.5) != 0.5 or fp.number("ywidth", 0.5) != 0.5:
             warn(floc, f"PixelFilter {kind!r}: replaced by pbrt's default box filter")
         fp.done(ignored=tuple(fp.values))
-    options = _integrator_options(r.integrator)
+    options, path_integrator = _integrator_options(r.integrator)
     options["spp"] = spp
     if not r.shapes:
         raise fail(top, "the scene has no shapes")
@@ -648,4 +654,4 @@ def load_pbrt(path: str | os.PathLike) -> PbrtScene:
         raise fail(cloc, f"Camera: {e}") from None
     name = os.path.splitext(os.path.basename(path))[0]
     return PbrtScene(Scene(name=name, sensor=sensor, shapes=tuple(r.shapes),
-                           source=os.path.abspath(path)), options)
+                           source=os.path.abspath(path), integrator=path_integrator), options)
