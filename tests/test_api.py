@@ -42,6 +42,7 @@ REFUSED = [
     ("max_depth", 0, "--max-depth", "0"),
     ("max_depth", -2, "--max-depth", "-2"),
     ("rr_depth", 0, "--rr-depth", "0"),
+    ("optimal_depth", -1, "--optimal-depth", "-1"),
 ]
 # (strategy, option, command-line text): the renderer's limits on strategy parameters
 REFUSED_STRATEGIES = [

@@ -55,10 +55,15 @@ def within(values: np.ndarray, expected: float, what: str) -> None:
                                            f"(bound {bound:.3g}, stderr {stderr:.3g})")
 
 
-@pytest.mark.parametrize("strategy,max_depth", [("power", 4), ("optimal", 4), ("power", -1)])
-def test_furnace_matches_closed_form_per_depth(scene, strategy, max_depth):
-    r = render(scene, dataclasses.replace(BASE, strategy=strategy, max_depth=max_depth),
-               progress=False)
+@pytest.mark.parametrize("strategy,max_depth,continuation", [
+    ("power", 4, "fresh"), ("optimal", 4, "fresh"), ("power", -1, "fresh"),
+    ("optimal", 4, "bsdf"), ("power", -1, "bsdf")])
+def test_furnace_matches_closed_form_per_depth(scene, strategy, max_depth, continuation):
+    """Both continuations (a fresh BSDF sample, the BSDF technique's own) give every depth's
+    closed form, for the power heuristic and the optimal strategy."""
+    r = render(scene, dataclasses.replace(BASE, strategy=strategy, max_depth=max_depth,
+                                          continuation=continuation), progress=False)
+    assert r.stats["continuation"] == continuation
     lum = r.image.mean(-1)
     within(lum, closed_form(max_depth), f"{strategy} max_depth {max_depth} image")
     depths = r.stats["depths"]
@@ -106,7 +111,13 @@ def test_closed_form_bound_rejects_a_half_percent_bias(scene):
     ({"rr_depth": 0}, "rr_depth: expected an integer in [1, "),
     ({"integrator": "volpath"}, "integrator: expected"),
     ({"integrator": "direct", "max_depth": 3}, "max_depth: applies to integrator 'path' only"),
-    ({"time_budget": 1.0, "spp": None}, "time_budget: time budgets (--time) not supported yet"),
+    ({"integrator": "direct", "optimal_depth": 1},
+     "optimal_depth: applies to integrator 'path' only"),
+    ({"integrator": "direct", "continuation": "bsdf"},
+     "continuation: applies to integrator 'path' only"),
+    ({"optimal_depth": 1}, "optimal_depth: applies to the strategies that weigh by alpha"),
+    ({"continuation": "bsdf", "techniques": ("area",), "strategy": "single"},
+     "continuation: 'bsdf' continues paths along the BSDF technique's sample"),
     ({"light_selection": "trained"}, "trained light selection not supported yet"),
     ({"visibility": False}, "--no-visibility not supported yet"),
 ])
@@ -116,9 +127,73 @@ def test_unsupported_options_are_refused(scene, change, message):
     assert message in str(error.value)
 
 
-def test_checkpoints_are_refused(scene, tmp_path):
-    with pytest.raises(ValueError, match="checkpoint: checkpoints are not supported yet"):
-        render(scene, BASE, progress=False, checkpoint=tmp_path / "c")
+def test_optimal_depth_switches_to_balance(scene):
+    """`optimal_depth` K: the depths from K on are the balance heuristic's on the same
+    samples (K = 0: the balance render, depth by depth), the first K the strategy's (K at
+    least the number of depths: the plain optimal render)."""
+    config = dataclasses.replace(BASE, max_depth=4)  # the kernels of the furnace test
+    balance = render(scene, dataclasses.replace(config, strategy="balance"), progress=False)
+    optimal = render(scene, dataclasses.replace(config, strategy="optimal"), progress=False)
+    for k, expected in ((0, (balance,) * 3), (1, (optimal, balance, balance)),
+                        (3, (optimal,) * 3), (7, (optimal,) * 3)):
+        r = render(scene, dataclasses.replace(config, strategy="optimal", optimal_depth=k),
+                   progress=False)
+        assert r.stats["optimal_depth"] == k
+        for v, reference in enumerate(expected):
+            np.testing.assert_allclose(r.layers[f"depth{v}"], reference.layers[f"depth{v}"],
+                                       rtol=1e-6, atol=1e-9, err_msg=f"K={k} depth {v}")
+            assert (f"depth{v}.alpha" in r.layers) == (reference is optimal)
+            assert ("solve_status" in r.stats["depths"][v]) == (reference is optimal)
+        np.testing.assert_allclose(r.image, r.layers["emission"] + sum(
+            r.layers[f"depth{v}"] for v in range(3)), rtol=1e-5)
+    assert not np.allclose(balance.layers["depth1"], optimal.layers["depth1"], rtol=1e-4)
+
+
+# the kernels of the furnace test with continuation 'bsdf' (64 passes per kernel call)
+BSDF_CONTINUED = dataclasses.replace(BASE, strategy="optimal", max_depth=4,
+                                     continuation="bsdf", layers=False)
+
+
+def test_checkpoint_interrupt_and_resume(scene, tmp_path, monkeypatch):
+    """Interrupted in its second kernel call, a path render's checkpoint holds the 64
+    passes of the first; resuming completes it to the uninterrupted render's image; a resume
+    with another max_depth, optimal_depth or continuation is refused."""
+    from jaxmis import interrupt
+
+    straight = render(scene, dataclasses.replace(BSDF_CONTINUED, spp=128), progress=False)
+    ck = tmp_path / "ck.npz"
+    check, calls = interrupt.check, []
+
+    def interrupted():
+        calls.append(None)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        check()
+
+    monkeypatch.setattr(interrupt, "check", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        render(scene, dataclasses.replace(BSDF_CONTINUED, spp=128), progress=False,
+               checkpoint=ck, checkpoint_seconds=np.inf)
+    monkeypatch.setattr(interrupt, "check", check)
+    resumed = render(scene, dataclasses.replace(BSDF_CONTINUED, spp=128), progress=False,
+                     resume=ck)
+    assert resumed.stats["resumed_from_spp"] == 64
+    np.testing.assert_allclose(resumed.image, straight.image, rtol=1e-6, atol=1e-9)
+    for change, what in (({"max_depth": 3}, "max_depth"), ({"optimal_depth": 1},
+                         "optimal_depth"), ({"continuation": "fresh"}, "continuation"),
+                         ({"integrator": "direct", "max_depth": None, "continuation": None},
+                          "holds arrays unlike")):
+        with pytest.raises(ValueError, match=what):
+            render(scene, dataclasses.replace(BSDF_CONTINUED, spp=128, **change),
+                   progress=False, resume=ck)
+
+
+def test_time_budget(scene):
+    """A time budget renders whole kernel calls (64 passes) until it is spent."""
+    r = render(scene, dataclasses.replace(BSDF_CONTINUED, spp=None, time_budget=0.3),
+               progress=False)
+    assert r.stats["spp"] % 64 == 0 and r.stats["wall_seconds"] >= 0.3
+    within(r.image.mean(-1), closed_form(4), "time-budgeted render")
 
 
 def test_scene_file_path_integrator_is_honoured(scene, tmp_path):

@@ -45,8 +45,12 @@ class Layout(NamedTuple):
 
     @staticmethod
     def of(strategy: Strategy, counts, dtype, num_pixels: int) -> "Layout":
-        one, two, image = (jax.eval_shape(lambda n=n: zero_tile(strategy, counts, n, dtype))
-                           for n in (1, 2, num_pixels))
+        return Layout.of_tiles(lambda n: zero_tile(strategy, counts, n, dtype), num_pixels)
+
+    @staticmethod
+    def of_tiles(make_tile, num_pixels: int) -> "Layout":
+        """The layout of the accumulators `make_tile(pixels)` (any tree of arrays)."""
+        one, two, image = (jax.eval_shape(lambda n=n: make_tile(n)) for n in (1, 2, num_pixels))
         return Layout(jax.tree.structure(one), [a.shape != b.shape for a, b in zip(
             jax.tree.leaves(one), jax.tree.leaves(two))], jax.tree.leaves(image))
 
@@ -161,4 +165,5 @@ def read_checkpoint(path, key: dict, layout: Layout, hist):
     if len(leaves) != len(like) or any(a.shape != b.shape or a.dtype != b.dtype
                                        for a, b in zip(leaves, like)):
         raise ValueError(f"resume: {path} holds arrays unlike this render's")
-    return passes, (leaves[:-2], tuple(jnp.asarray(h) for h in leaves[-2:]))
+    split = len(leaves) - len(hist)
+    return passes, (leaves[:split], tuple(jnp.asarray(h) for h in leaves[split:]))

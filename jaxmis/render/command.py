@@ -15,6 +15,7 @@ from .integrator import (
     zero_floor_problem,
 )
 from .output import check_output_path, write_render
+from .path import DEFAULT_CONTINUATION
 from .render import CONFIG_CHECKS, STRATEGY_CHECKS, RenderConfig, render
 from .scene import Scene
 
@@ -178,6 +179,14 @@ def add_render_parser(subparsers) -> None:
     p.add_argument("--rr-depth", type=argtype(CONFIG_CHECKS["rr_depth"]),
                    help="path: Russian roulette from this depth on (default: the scene "
                    "file's, else 5)")
+    p.add_argument("--optimal-depth", type=argtype(CONFIG_CHECKS["optimal_depth"]),
+                   metavar="K", help="path: depths (vertices) from K on use the balance "
+                   "heuristic on the same samples (default: every depth the strategy's; "
+                   "strategies that weigh by alpha only)")
+    p.add_argument("--continuation", choices=CONFIG_CHECKS["continuation"].inner.values,
+                   help="path: continue along a fresh BSDF sample ('fresh') or the BSDF "
+                   "technique's sample ('bsdf', one ray less per bounce); default "
+                   f"{DEFAULT_CONTINUATION}")
     p.add_argument("--layers", action="store_true",
                    help="also write per-pixel alpha, weights, variance estimates and "
                    "non-finite sample counts")
@@ -256,7 +265,8 @@ def _render(args) -> int:
         seed=args.seed, resolution=args.resolution, layers=args.layers,
         max_nonfinite=args.max_nonfinite, camera_jitter=args.camera_jitter,
         visibility=args.visibility, densities=args.densities, integrator=args.integrator,
-        max_depth=args.max_depth, rr_depth=args.rr_depth, **selection)
+        max_depth=args.max_depth, rr_depth=args.rr_depth, optimal_depth=args.optimal_depth,
+        continuation=args.continuation, **selection)
     scene = pbrt[0] if pbrt else load_any_scene(args.scene, dict(args.scene_params))
     result = render(scene, config, progress=not args.quiet, checkpoint=args.checkpoint,
                     checkpoint_seconds=args.checkpoint_every, resume=args.resume)

@@ -3,7 +3,8 @@ r"""Path tracing with MIS at every vertex: a wavefront loop over the direct-ligh
 A path starts at the camera ray of a pass (the same camera sample and depth-0 technique
 samples as `direct`) and, at every vertex $x_v$ ($v = 0$ the camera hit), draws one sample of
 each technique (`integrator.shade`: BSDF, light techniques), combines them with the render's
-strategy, and continues along a *fresh* BSDF sample. The image is
+strategy, and continues along a BSDF sample: a fresh one (`continuation` 'fresh') or the
+BSDF technique's own ('bsdf': one BSDF sample and one ray less per bounce). The image is
 
 $$L = L_e(x_0) + \sum_{v \ge 0} \tau_v \int L_e(y(\omega))\, f_r(x_v, \omega)\,|\cos\theta|\,
 d\omega, \qquad \tau_{v+1} = \tau_v \frac{f_r |\cos\theta|}{p_{\mathrm{bsdf}}} \frac{1}{q_v},$$
@@ -24,10 +25,19 @@ at $x_v$ times $\tau_v$ (a constant given the prefix); for a heuristic or any fi
 conditional expectation is that integral times $\tau_v$, and the expectation over prefixes
 is the depth's share of the image. The optimal strategies estimate α from the same samples,
 with the O(1/N) bias they have for `direct` (consistent; `optimal-indep` and the trained ones
-avoid it as there). The continuation is a fresh BSDF sample, independent of the vertex's
-technique samples, so every depth's samples are those of a direct-light render at the vertex
-(reusing the BSDF technique's sample would also be unbiased for fixed weights, and would
-save a ray, but is not implemented). Russian roulette as Mitsuba 3's `path`: after the
+avoid it as there).
+
+The continuation does not change that, for any strategy. With either, the vertex $x_{v+1}$
+is drawn from $x_v$ by BSDF sampling and its technique samples are fresh given it, so the
+samples of one depth (over all passes) have the same joint distribution with 'fresh' and
+'bsdf'. Every depth's estimate, α included, is a function of that depth's samples alone (its
+own state), so its expectation is the same with both: unbiased for heuristics, fixed α and
+`optimal-indep`/progressive/trained, the direct estimator's O(1/N) bias for `optimal`. What
+'bsdf' changes is the correlation *between* depths (depth $v$'s BSDF sample is the direction
+to $x_{v+1}$), hence the image's variance, not any depth's mean: the closed-form furnace
+and Mitsuba's `path` agree with both (`experiments/path_continuation.py`). An α solved from
+several depths' samples together would see that correlation; none is. Russian roulette as
+Mitsuba 3's `path`: after the
 continuation of vertex $v$, when $v + 1 \ge$ `rr_depth`, the path goes on with probability
 $q = \min(\max_c \tau_c, 0.95)$ and $\tau$ is divided by $q$.
 
@@ -53,15 +63,16 @@ import numpy as np
 from tqdm import tqdm
 
 from .. import interrupt, io
-from ..estimators import Strategy
+from ..estimators import Balance, Heuristic, Strategy
 from ..geometry.inkernel import closest_hits, triangle_rows
 from ..solve import SolveStatus
 from . import bsdf as B
 from . import rng
 from . import vec as V
-from .checkpoint import checkpoint_key
-from .frame import frame_from_normal, to_world
+from .checkpoint import Layout, checkpoint_key, read_checkpoint, write_checkpoint
+from .frame import frame_from_normal, to_local, to_world
 from .integrator import (
+    BSDF,
     RANDOMS_PER_SLOT,
     _bsdf,
     evaluate,
@@ -75,6 +86,9 @@ from .prepare import PreparedScene, prepare
 from .vec import Vec3
 
 INTEGRATORS = ("direct", "path")
+#: how a path goes on from a vertex: a fresh BSDF sample, or the BSDF technique's sample
+CONTINUATIONS = ("fresh", "bsdf")
+DEFAULT_CONTINUATION = "fresh"
 DEFAULT_RR_DEPTH = 5  # Mitsuba 3's
 #: Depths with a strategy state of their own (one per-pixel system each for the optimal
 #: strategies); deeper vertices are combined by the balance heuristic into one image.
@@ -114,7 +128,7 @@ def resolve_integrator(scene, config) -> tuple[str, int | None, int | None]:
     spec = getattr(scene, "integrator", None)
     integrator = config.integrator or ("path" if spec is not None else "direct")
     if integrator == "direct":
-        for name in ("max_depth", "rr_depth"):
+        for name in ("max_depth", "rr_depth", "optimal_depth", "continuation"):
             if getattr(config, name) is not None:
                 raise ValueError(f"{name}: applies to integrator 'path' only (this render is "
                                  "'direct')")
@@ -148,11 +162,13 @@ def _randoms(key, pass0, pixels, *, st: Static, dtype):
                         RANDOMS_PER_SLOT * len(st.techniques) + EXTRA_DIMS, dtype)
 
 
-@functools.partial(jax.jit, static_argnames="st")
-def _vertex(arrays, o, d, prim, t, u_slots, u_extra, pixels, *, st: Static):
+@functools.partial(jax.jit, static_argnames=("st", "reuse"))
+def _vertex(arrays, o, d, prim, t, u_slots, u_extra, pixels, *, st: Static,
+            reuse: int | None):
     """Shading at the hits of rays `(o, d)`: `(sh, rays, weight, u_rr)`, the technique rays
-    and the continuation ray last (`(origin, direction, tmax)` each), the continuation's
-    BSDF weight `f_r |cos| / p` (`RGB`, zero where it fails) and the roulette's number.
+    (`(origin, direction, tmax)` each) and, for a fresh continuation (`reuse` None), its ray
+    last, the continuation's BSDF weight `f_r |cos| / p` (`RGB`, zero where it fails) and
+    the roulette's number. `reuse`: the BSDF slot whose sample continues the path.
     `u_slots`: the technique samples' random numbers, `u_extra` the continuation's and the
     roulette's."""
     tech = st.techniques
@@ -160,12 +176,18 @@ def _vertex(arrays, o, d, prim, t, u_slots, u_extra, pixels, *, st: Static):
     sh = shade(arrays, tech, o, d, prim, u_slots, pixel, t, st.split_materials, st.densities)
     rays = rays_of(sh, tech, st.eps, st.densities)
     frame = frame_from_normal(sh.n)
-    wo = _bsdf(arrays, sh.split, sh.material, B.sample_direction, sh.wi, *u_extra[:3])
+    if reuse is None:
+        wo = _bsdf(arrays, sh.split, sh.material, B.sample_direction, sh.wi, *u_extra[:3])
+        w = to_world(frame, wo)
+    else:
+        w = sh.directions[reuse]
+        wo = to_local(frame, w)
     value, pdf = _bsdf(arrays, sh.split, sh.material, B.eval_pdf, sh.wi, wo)
-    w = to_world(frame, wo)
     ok = sh.valid & (pdf > 0) & jnp.isfinite(pdf)
     ok = ok & jnp.all(jnp.stack([jnp.isfinite(c) for c in (*w, *value)]), 0)
     weight = V.RGB(*(jnp.where(ok, c / jnp.where(ok, pdf, 1.0), 0.0) for c in value))
+    if reuse is not None:
+        return sh, rays, weight, u_extra[3]
     one, zero = jnp.ones_like(pdf), jnp.zeros_like(pdf)
     w = V.select(ok, w, Vec3(zero, zero, one))
     cont = (ray_origin(sh.x, sh.n, w, st.eps), w, jnp.where(ok, jnp.inf, zero))
@@ -254,7 +276,7 @@ def _sum_passes(a, count, *, npasses: int):
     """The sum over the first `count` passes of `a` `[T * P, ...]` (pass-major)."""
     a = a.reshape(npasses, -1, *a.shape[1:])
     keep = (jnp.arange(npasses) < count).reshape((-1,) + (1,) * (a.ndim - 1))
-    return jnp.sum(jnp.where(keep, a, 0), 0)
+    return jnp.sum(jnp.where(keep, a, 0), 0, dtype=a.dtype)
 
 
 def vertex_count(max_depth: int) -> int | None:
@@ -264,13 +286,19 @@ def vertex_count(max_depth: int) -> int | None:
 
 def check_path_config(config, scene) -> None:
     """Raise on what integrator 'path' does not support yet, naming the option."""
+    if config.optimal_depth is not None and isinstance(config.strategy, Heuristic):
+        raise ValueError(f"optimal_depth: applies to the strategies that weigh by alpha (the "
+                         f"optimal family, fan), not {config.strategy.name!r}")
+    if config.continuation == "bsdf" and BSDF not in config.techniques:
+        raise ValueError("continuation: 'bsdf' continues paths along the BSDF technique's "
+                         "sample: give technique bsdf, or continuation 'fresh'")
     unsupported = {
-        "time_budget": config.time_budget is not None, "devices": config.devices != 1,
+        "devices": config.devices != 1,
         "visibility": not config.visibility,
         "light_selection": (config.light_selection == "trained"
                             or any(t.endswith("@trained") for t in config.techniques)),
     }
-    what = {"time_budget": "time budgets (--time)", "devices": "devices > 1",
+    what = {"devices": "devices > 1",
             "visibility": "--no-visibility",
             "light_selection": "trained light selection"}
     for name, bad in unsupported.items():
@@ -279,17 +307,42 @@ def check_path_config(config, scene) -> None:
                              "(direct only)")
 
 
-def render_path(scene, config, *, progress: bool = True, max_depth: int, rr_depth: int):
+def depth_strategies(strategy: Strategy, states: int, optimal_depth: int | None):
+    """The strategy of each depth state: `strategy` for the first `optimal_depth` (all
+    where None), the balance heuristic past them."""
+    optimal = states if optimal_depth is None else min(optimal_depth, states)
+    return tuple(strategy if v < optimal else Balance() for v in range(states))
+
+
+def path_state_bytes(num_pixels: int, strategies, counts, layers: bool, dtype) -> int:
+    """Bytes of a path render's per-pixel buffers: every depth's strategy state (and, with
+    `layers`, its finalized layers and per-depth image), the tail, emission and non-finite
+    count accumulators, and the float64 images the film is assembled in."""
+    from .render import state_bytes
+
+    item = jnp.dtype(dtype).itemsize
+    per_pixel = sum(state_bytes(s, counts, layers, dtype) + 8 * 3 for s in strategies)
+    per_pixel += 3 * item * 2 + 4 + 8 * 3 * 2 + 4 * 3  # tail, emission, count; host images
+    if layers:
+        per_pixel += 4 * 3 * len(strategies)  # the float32 depth layers
+    return num_pixels * per_pixel
+
+
+def render_path(scene, config, *, progress: bool = True, max_depth: int, rr_depth: int,
+                checkpoint=None, checkpoint_seconds: float = 60.0, resume=None):
     """Render `scene` with the path integrator (see the module's docstring); returns a
     `render.RenderResult`. Per depth the sidecar gives the depth's share of the image and,
     for strategies that solve systems, its solve status; with `layers`, every depth's
-    strategy layers are prefixed `depth<v>.`."""
-    from .render import TIMING_NOTE, RenderResult, _check_memory, _status_counts
+    strategy layers are prefixed `depth<v>.`. Time budgets, `checkpoint` and `resume` work
+    as for `render.render`'s direct integrator (the checkpoint holds every depth's state)."""
+    from .render import TIMING_NOTE, RenderResult, _check_memory, _status_counts, budget_spent
 
     check_path_config(config, scene)
+    budget = config.time_budget
     spp = config.spp if config.spp is not None else scene.sensor.spp
     strategy: Strategy = config.strategy
-    strategy.check(spp)
+    if budget is None:
+        strategy.check(spp)
     prepared = prepare(scene, config)
     tech = prepared.techniques
     counts = (1,) * len(tech)
@@ -297,14 +350,20 @@ def render_path(scene, config, *, progress: bool = True, max_depth: int, rr_dept
     dtype = prepared.arrays.radii.dtype
     vertices = vertex_count(max_depth)
     states = DEPTH_STATES if vertices is None else min(vertices, DEPTH_STATES)
+    strategies = depth_strategies(strategy, states, config.optimal_depth)
+    continuation = config.continuation or DEFAULT_CONTINUATION
+    reuse = tech.names.index(BSDF) if continuation == "bsdf" else None
     num_pixels = cam.num_pixels
-    _check_memory(num_pixels, strategy, counts, config.layers, dtype)
-    if states > 1:  # the depths' states together
-        _check_memory(num_pixels * states, strategy, counts, config.layers, dtype)
+    _check_memory(num_pixels, strategies[0] if strategies else strategy, counts,
+                  config.layers, dtype,
+                  extra_per_pixel=path_state_bytes(1, strategies[1:], counts, config.layers,
+                                                   dtype))
     tile = min(config.tile_pixels, num_pixels)
     n_tiles = -(-num_pixels // tile)
-    npasses = max(1, min(config.tile_pixels // tile, MAX_PASSES_PER_CALL, spp))
-    npasses = -(-spp // -(-spp // npasses))  # equal calls
+    npasses = max(1, min(config.tile_pixels // tile, MAX_PASSES_PER_CALL,
+                         spp if budget is None else MAX_PASSES_PER_CALL))
+    if budget is None:
+        npasses = -(-spp // -(-spp // npasses))  # equal calls
     st = Static(tech, prepared.tracer.epsilon, cam.width, cam.height, npasses, 1,
                 prepared.camera_jitter, True, prepared.triangles, None,
                 prepared.split_materials, prepared.densities)
@@ -320,7 +379,7 @@ def render_path(scene, config, *, progress: bool = True, max_depth: int, rr_dept
 
     rows = [jnp.asarray(np.minimum(np.arange(t * tile, (t + 1) * tile), num_pixels - 1),
                         jnp.int32) for t in range(n_tiles)]
-    timing = {"embree": 0.0, "jax": 0.0, "strategy": 0.0}
+    timing = {"embree": 0.0, "jax": 0.0, "strategy": 0.0, "checkpoint": 0.0}
 
     def item(pixels, pass0):
         """One tile's `npasses` passes: yields `(vertex, samples)` per vertex, then the
@@ -339,7 +398,7 @@ def render_path(scene, config, *, progress: bool = True, max_depth: int, rr_dept
             slots = len(u) - EXTRA_DIMS
             sh, rays, weight, u_rr = _vertex(arrays, o, d, prim, t,
                                              u0 if v == 0 else u[:slots], u[slots:], pixels,
-                                             st=st)
+                                             st=st, reuse=reuse)
             if v == 0:
                 emission = jnp.stack(sh.emission, -1)
             if vertices == 0:  # max_depth 1: the emitters seen directly
@@ -347,10 +406,11 @@ def render_path(scene, config, *, progress: bool = True, max_depth: int, rr_dept
             hits_t, hits_prim = _hits(prepared, arrays, rays, st, timing)
             parts = _evaluate_vertex(arrays, sh, hits_t, hits_prim, st=st)
             yield v, _weigh(parts, throughput, st=st, tail=v >= states)
-            throughput, alive = _continue(throughput, alive, weight, u_rr, hits_prim[-1],
+            cont = len(rays) - 1 if reuse is None else reuse
+            throughput, alive = _continue(throughput, alive, weight, u_rr, hits_prim[cont],
                                           roulette=v + 1 >= rr_depth)
-            o, d = rays[-1][0], rays[-1][1]
-            t, prim = hits_t[-1], jnp.where(alive, hits_prim[-1], -1)
+            o, d = rays[cont][0], rays[cont][1]
+            t, prim = hits_t[cont], jnp.where(alive, hits_prim[cont], -1)
             v += 1
             if vertices is None and not bool(jnp.any(alive)):
                 break
@@ -360,12 +420,13 @@ def render_path(scene, config, *, progress: bool = True, max_depth: int, rr_dept
                                  "max_depth")
         yield None, emission
 
-    def zero_tile():
-        return {"depth": [strategy.init(counts, (tile,), 3, dtype) for _ in range(states)],
-                "tail": jnp.zeros((tile, 3), dtype), "emission": jnp.zeros((tile, 3), dtype),
-                "nonfinite": jnp.zeros(tile, jnp.int32)}
+    def zero_tile(size=tile):
+        return {"depth": [s.init(counts, (size,), 3, dtype) for s in strategies],
+                "tail": jnp.zeros((size, 3), dtype), "emission": jnp.zeros((size, 3), dtype),
+                "nonfinite": jnp.zeros(size, jnp.int32)}
 
     def add(acc, pixels, pass0, count):
+        acc = acc | {"depth": list(acc["depth"])}  # a new tile state: snapshots keep theirs
         for v, out in item(pixels, pass0):
             s0 = time.perf_counter()
             if v is None:
@@ -377,8 +438,8 @@ def render_path(scene, config, *, progress: bool = True, max_depth: int, rr_dept
             else:
                 f, pdfs, bad = out
                 if v < states:
-                    acc["depth"][v] = strategy.add_passes(counts, acc["depth"][v], pdfs, f,
-                                                          count)
+                    acc["depth"][v] = strategies[v].add_passes(counts, acc["depth"][v], pdfs,
+                                                               f, count)
                 else:
                     acc["tail"] = acc["tail"] + _sum_passes(f, count, npasses=npasses)
                 acc["nonfinite"] = acc["nonfinite"] + _sum_passes(
@@ -386,32 +447,85 @@ def render_path(scene, config, *, progress: bool = True, max_depth: int, rr_dept
             timing["strategy"] += time.perf_counter() - s0
         return acc
 
-    # compile on a discarded item (a pass index no render uses)
-    compile_start = time.perf_counter()
-    jax.block_until_ready(add(zero_tile(), rows[0], jnp.int32(2**31 - 1 - npasses), npasses))
-    compile_seconds = time.perf_counter() - compile_start
-    timing = {k: 0.0 for k in timing}
+    def finalize(a):
+        return [s.finalize(counts, state) for s, state in zip(strategies, a["depth"])]
+
+    # the checkpoint's key: what a resumed render must share with this one
+    key_stats = checkpoint_key(scene, config, prepared, arrays) | {
+        "integrator": "path", "max_depth": max_depth, "rr_depth": rr_depth,
+        "optimal_depth": config.optimal_depth, "continuation": continuation}
+    layout = Layout.of_tiles(zero_tile, num_pixels)
+    order = np.arange(num_pixels)
+    start_passes = 0
     acc = [zero_tile() for _ in range(n_tiles)]
-    start = time.perf_counter()
-    with tqdm(total=spp, unit="pass", disable=not progress,
-              desc=f"{scene.name} path {strategy.name}") as bar:
-        for pass0 in range(0, spp, npasses):
-            count = min(npasses, spp - pass0)
-            for t in range(n_tiles):
-                interrupt.check()
-                acc[t] = add(acc[t], rows[t], jnp.int32(pass0), jnp.int32(count))
-            jax.block_until_ready(acc)
-            with io.signals_deferred():
-                bar.update(count)
+    if resume is not None:
+        start_passes, (leaves, _) = read_checkpoint(resume, key_stats, layout, ())
+        if budget is None and start_passes > spp:
+            raise ValueError(f"resume: {resume} holds {start_passes} passes, more than spp "
+                             f"= {spp}")
+        acc = [layout.tile_of(leaves, np.asarray(r)) for r in rows]
+    # compile on a discarded item (a pass index no render uses), and time a finalize of
+    # every tile, which a time budget must leave room for
+    compile_start = time.perf_counter()
+    warm = add(zero_tile(), rows[0], jnp.int32(2**31 - 1 - npasses), npasses)
+    jax.block_until_ready(finalize(warm))
+    compile_seconds = time.perf_counter() - compile_start
+    s0 = time.perf_counter()
+    jax.block_until_ready(finalize(warm))
+    finalize_seconds = (time.perf_counter() - s0) * n_tiles
+    timing = {k: 0.0 for k in timing}
+    passes = start_passes
+    start = last_write = time.perf_counter()
+
+    def save(snapshot):
+        s0 = time.perf_counter()
+        write_checkpoint(checkpoint, key_stats, snapshot, layout, order)
+        timing["checkpoint"] += time.perf_counter() - s0
+
+    snapshot = (passes, list(acc), ())
+    with tqdm(total=None if budget is not None else spp, initial=passes, unit="pass",
+              disable=not progress, desc=f"{scene.name} path {strategy.name}") as bar:
+        try:
+            while True:
+                if budget is None:
+                    if passes >= spp:
+                        break
+                    count = min(npasses, spp - passes)
+                elif budget_spent(strategy, passes, time.perf_counter() - start
+                                  + finalize_seconds, budget):
+                    break
+                else:
+                    count = npasses
+                for t in range(n_tiles):
+                    interrupt.check()  # SIGINT, SIGTERM: stop between kernel calls
+                    acc[t] = add(acc[t], rows[t], jnp.int32(passes), jnp.int32(count))
+                jax.block_until_ready(acc)
+                passes += count
+                snapshot = (passes, list(acc), ())
+                rate = (passes - start_passes) * num_pixels / (time.perf_counter() - start)
+                with io.signals_deferred():
+                    bar.update(count)
+                    bar.set_postfix(Msamples_s=f"{rate / 1e6:.2f}")
+                if checkpoint is not None and (time.perf_counter() - last_write
+                                               >= checkpoint_seconds):
+                    save(snapshot)
+                    last_write = time.perf_counter()
+        except KeyboardInterrupt:
+            if checkpoint is not None:
+                save(snapshot)
+            raise
+    if checkpoint is not None:
+        save(snapshot)
+    spp = passes
     s0 = time.perf_counter()
     per_depth, layer_parts = [], []
     for a in acc:
-        ests = [strategy.finalize(counts, s) for s in a["depth"]]
+        ests = finalize(a)
         per_depth.append([np.asarray(e.value, np.float64) for e in ests])
         layer_parts.append([{k: np.asarray(v) for k, v in e.layers.items()} for e in ests])
     timing["strategy"] += time.perf_counter() - s0
     wall = time.perf_counter() - start
-    timing["jax"] = wall - timing["embree"] - timing["strategy"]  # the kernels: the rest
+    timing["jax"] = wall - timing["embree"] - timing["strategy"] - timing["checkpoint"]
 
     def whole(parts):  # tiles -> the film's pixels
         return np.concatenate(parts)[:num_pixels]
@@ -444,17 +558,18 @@ def render_path(scene, config, *, progress: bool = True, max_depth: int, rr_dept
         raise ValueError(f"{bad} samples were non-finite, more than max_nonfinite = "
                          f"{config.max_nonfinite:g} of the first {max(1, states)} depths' "
                          f"{samples}")
-    key_stats = checkpoint_key(scene, config, prepared, arrays)
     stats = {
         "scene": scene.name, "source": scene.source, "strategy": strategy.name,
         "techniques": list(config.techniques), "technique_slots": list(tech.labels),
         "light_selection": config.light_selection, "spp": spp, "seed": config.seed,
         "resolution": [cam.width, cam.height], "integrator": "path",
         "max_depth": max_depth, "rr_depth": rr_depth, "depth_states": states,
+        "optimal_depth": config.optimal_depth, "continuation": continuation,
         "depths": depths,
         "emission_share": float(emission.mean()) / mean if mean else 0.0,
         "tail_share": float(tail.mean()) / mean if mean else 0.0,
-        "wall_seconds": wall, "samples_per_second": spp * num_pixels / wall,
+        "wall_seconds": wall,
+        "samples_per_second": (spp - start_passes) * num_pixels / wall,
         "phase_seconds": timing, "compile_seconds": compile_seconds,
         "timing_note": TIMING_NOTE,
         "intersection": "kernel" if prepared.in_kernel else "embree",
@@ -469,6 +584,8 @@ def render_path(scene, config, *, progress: bool = True, max_depth: int, rr_dept
     status = [d["solve_status"] for d in depths if "solve_status" in d]
     if status:
         stats["solve_status"] = {s.name: sum(c[s.name] for c in status) for s in SolveStatus}
+    if resume is not None:
+        stats["resumed_from_spp"] = start_passes
     if bad:
         stats["warning"] = f"{bad} samples had non-finite values and were dropped"
     return RenderResult(image, layers if config.layers else {}, stats)

@@ -36,7 +36,7 @@ from .checkpoint import (
 from .gradient import fixed_intersection_estimate
 from .integrator import DENSITY_OPTIONS, LIGHT_SELECTIONS, zero_floor_problem
 from .passes import Pipeline, trace_pass
-from .path import INTEGRATORS, MaxDepth, render_path, resolve_integrator
+from .path import CONTINUATIONS, INTEGRATORS, MaxDepth, render_path, resolve_integrator
 from .prepare import INTERSECT, PreparedScene, prepare
 from .scene import Scene
 from .selection import check_trainable, train_selection
@@ -75,6 +75,8 @@ CONFIG_CHECKS = {
     "integrator": Optional(Choice(INTEGRATORS)),
     "max_depth": Optional(MaxDepth()),
     "rr_depth": Optional(Integer(1)),
+    "optimal_depth": Optional(Integer(0)),
+    "continuation": Optional(Choice(CONTINUATIONS)),
 }
 #: The renderer's limits on the built-in strategies' parameters (the command line's options).
 STRATEGY_CHECKS = {
@@ -150,10 +152,16 @@ class RenderConfig:
     # 'direct' or 'path' (`jaxmis.render.path`); None: the scene file's `<integrator
     # type="path">` where it has one, else 'direct'. `max_depth` (Mitsuba's: path segments,
     # 2 = direct light, -1 = no limit) and `rr_depth` (Russian roulette from this depth; 5)
-    # apply to 'path' only; None: the file's, else -1 and 5.
+    # apply to 'path' only; None: the file's, else -1 and 5. Also for 'path' only:
+    # `optimal_depth` K, the depths (vertices) 0..K-1 combined by the strategy and the
+    # deeper ones by the balance heuristic (None: every depth by the strategy; strategies
+    # that weigh by alpha only), and `continuation`, how a path goes on: 'fresh' (a new
+    # BSDF sample) or 'bsdf' (the BSDF technique's sample; None: `path.DEFAULT_CONTINUATION`).
     integrator: str | None = None
     max_depth: int | None = None
     rr_depth: int | None = None
+    optimal_depth: int | None = None
+    continuation: str | None = None
 
     def __post_init__(self):
         for name, value in check_config(self).items():
@@ -209,20 +217,27 @@ class RenderResult(NamedTuple):
     stats: dict  # JSON-ready metadata: timings, spp, samples/s, non-finite samples
 
 
-def _check_memory(pixels: int, strategy: Strategy, counts, layers: bool, dtype,
-                  selection_lights: int = 0) -> None:
-    """Refuse a film whose per-pixel buffers (strategy state, image, emission, a trained
-    selection pmf over `selection_lights` lights and, with `layers`, the finalized layers)
-    would not fit in `MEMORY_FRACTION` of the memory."""
+def state_bytes(strategy: Strategy, counts, layers: bool, dtype) -> int:
+    """Bytes per pixel of `strategy`'s state and, with `layers`, its finalized layers."""
     def size(tree):
         return sum(leaf.size * leaf.dtype.itemsize for leaf in jax.tree.leaves(tree))
 
     state = jax.eval_shape(lambda: strategy.init(counts, (1,), 3, dtype))
-    per_pixel = size(state) + 4 * 3 + 8 * 3 + 4  # + image, emission, non-finite counts
+    if not layers:
+        return size(state)
+    return size(state) + size(jax.eval_shape(lambda s: strategy.finalize(counts, s).layers,
+                                             state))
+
+
+def _check_memory(pixels: int, strategy: Strategy, counts, layers: bool, dtype,
+                  selection_lights: int = 0, *, extra_per_pixel: int = 0) -> None:
+    """Refuse a film whose per-pixel buffers (strategy state, image, emission, a trained
+    selection pmf over `selection_lights` lights, `extra_per_pixel` bytes more and, with
+    `layers`, the finalized layers) would not fit in `MEMORY_FRACTION` of the memory."""
+    per_pixel = state_bytes(strategy, counts, layers, dtype) + 4 * 3 + 8 * 3 + 4
+    # + image, emission, non-finite counts
     per_pixel += (16 + jnp.dtype(dtype).itemsize) * selection_lights  # host, device
-    if layers:
-        per_pixel += size(jax.eval_shape(lambda s: strategy.finalize(counts, s).layers, state))
-    need = pixels * per_pixel
+    need = pixels * (per_pixel + extra_per_pixel)
     total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
     if need > MEMORY_FRACTION * total:
         raise ValueError(f"resolution: the {strategy.name} strategy's per-pixel buffers would "
@@ -241,6 +256,14 @@ def check_strategy(strategy: Strategy, technique_names) -> None:
 
 def _status_counts(status: np.ndarray) -> dict:
     return {s.name: int(np.sum(status == s)) for s in SolveStatus}
+
+
+def budget_spent(strategy: Strategy, passes: int, seconds: float, budget: float) -> bool:
+    """Whether a time-budgeted render stops after `passes` passes that took `seconds`
+    (the final solve included): at least two passes and the strategy's minimum, a whole
+    number of its granules, and the budget spent."""
+    return (passes >= max(strategy.min_iterations, 2) and passes % strategy.granule == 0
+            and seconds >= budget)
 
 
 def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
@@ -268,12 +291,9 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
     integrator, max_depth, rr_depth = resolve_integrator(scene, config)
     if integrator == "path":
         check_strategy(config.strategy, config.techniques)
-        for name, value in (("checkpoint", checkpoint), ("resume", resume)):
-            if value is not None:
-                raise ValueError(f"{name}: checkpoints are not supported yet with integrator "
-                                 "'path' (direct only)")
         return render_path(scene, config, progress=progress, max_depth=max_depth,
-                           rr_depth=rr_depth)
+                           rr_depth=rr_depth, checkpoint=checkpoint,
+                           checkpoint_seconds=checkpoint_seconds, resume=resume)
     spp = config.spp if config.spp is not None else scene.sensor.spp
     strategy = config.strategy
     check_strategy(strategy, config.techniques)
@@ -341,7 +361,6 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
     s0 = time.perf_counter()
     jax.block_until_ready(strategy.finalize(counts, warm_state))
     finalize_seconds = (time.perf_counter() - s0) * n_tiles
-    least = max(strategy.min_iterations, 2)
     start = time.perf_counter()
     passes = start_passes
     done = [passes] * n_tiles  # passes added per tile
@@ -361,9 +380,8 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
                     if passes >= spp:
                         break
                     count = spp - passes
-                elif (passes >= least and passes % strategy.granule == 0
-                      and time.perf_counter() - start + training_seconds + finalize_seconds
-                      >= config.time_budget):
+                elif budget_spent(strategy, passes, time.perf_counter() - start
+                                  + training_seconds + finalize_seconds, config.time_budget):
                     break
                 else:
                     count = pipeline.passes_per_call
