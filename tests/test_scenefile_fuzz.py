@@ -31,6 +31,7 @@ FORMS = [
     ('<transform name="p"><translate value="{v}"/></transform>', "p", 3, "<translate"),
     ('<transform name="p"><scale y="{v}"/></transform>', "p", 1, "<scale"),
     ('<transform name="p"><rotate z="1" angle="{v}"/></transform>', "p", 1, "<rotate"),
+    ('<transform name="p"><matrix value="{v} 0 0 0 1"/></transform>', "p", 12, "<matrix"),
 ]
 
 #: Malformed number texts, and texts Python's float() takes but Mitsuba does not.
@@ -42,11 +43,11 @@ finite = st.floats(1e-3, 1e6).flatmap(lambda x: st.sampled_from([x, -x]))
 
 
 @st.composite
-def written_numbers(draw, count):
+def written_numbers(draw, count, values=finite):
     """`count` numbers as a file writes them: formats and separators vary. Returns the text
     and the values Python reads back from each token (the expected value)."""
     tokens = []
-    for x in draw(st.lists(finite, min_size=count, max_size=count)):
+    for x in draw(st.lists(values, min_size=count, max_size=count)):
         style = draw(st.sampled_from(["repr", "e", "g", "plus", "dot", "int"]))
         text = {"repr": repr(x), "e": f"{x:.6e}", "g": f"{x:g}",
                 "plus": f"+{x}" if x >= 0 else repr(x), "int": str(int(x)) if abs(x) >= 1 else repr(x),
@@ -78,6 +79,8 @@ def _expected(form: str, values: list[float]):
     if "<translate" in form:
         return np.array([[1, 0, 0, values[0]], [0, 1, 0, values[1]], [0, 0, 1, values[2]],
                          [0, 0, 0, 1]])
+    if "<matrix" in form:
+        return np.vstack([np.reshape(values, (3, 4)), [0, 0, 0, 1]])
     if "<scale" in form:
         return np.diag([1, values[0], 1, 1])
     if "<rotate" in form:
@@ -186,3 +189,52 @@ def test_undecodable_mesh_files_are_refused_naming_the_file(mesh, where, how):
             assert str(error).startswith(f"{path}: "), error
         else:
             raise AssertionError(f"{how} at {where} loaded")
+
+
+# ------------------------------------------------------------------ pbrt-v3 numbers
+
+#: (a pbrt line with `{v}`, how many numbers it takes and their range, what to read back)
+PBRT_FORMS = [
+    ("Translate {v}", 3, finite, lambda s: s.shapes[0].sphere[0]),
+    ('Shape "sphere" "float radius" [ {v} ]', 1, st.floats(1e-3, 1e6),
+     lambda s: s.shapes[0].sphere[1]),
+    ('Material "matte" "rgb Kd" [ {v} ]', 3, st.floats(1e-3, 1),
+     lambda s: s.shapes[0].material.reflectance),
+]
+
+
+def _pbrt(line: str):
+    from jaxmis.scenefile.pbrt import load_pbrt
+
+    shape = "" if line.startswith("Shape") else 'Shape "sphere" "float radius" [ 1 ]\n'
+    with tempfile.TemporaryDirectory() as folder:
+        path = pathlib.Path(folder) / "scene.pbrt"
+        path.write_text(f'Camera "perspective"\nWorldBegin\n{line}\n{shape}WorldEnd\n')
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", SceneFileWarning)
+            try:
+                return path, load_pbrt(path).scene, None
+            except SceneFileError as error:
+                return path, None, error
+
+
+@settings(FUZZ, max_examples=60)
+@given(st.sampled_from(PBRT_FORMS), st.data())
+def test_pbrt_numbers_read_as_written(form, data):
+    line, count, values, read = form
+    text, expected = data.draw(written_numbers(count, values))
+    text = text.replace(",", " ")  # pbrt separates by white space only
+    _, scene, error = _pbrt(line.replace("{v}", text))
+    assert error is None, (text, error)
+    np.testing.assert_allclose(np.asarray(read(scene), float), expected, rtol=1e-12)
+
+
+@settings(FUZZ, max_examples=60)
+@given(st.sampled_from(PBRT_FORMS), st.sampled_from(BAD))
+def test_pbrt_malformed_numbers_name_file_line(form, bad):
+    """Python's float() takes 1_000, non-ASCII digits, inf and nan; pbrt (C) does not."""
+    line, count, _, _ = form
+    text = " ".join(["1"] * (count - 1) + [bad.replace(",", " ; ")])
+    path, scene, error = _pbrt(line.replace("{v}", text))
+    assert scene is None, (line, text)
+    assert str(error).startswith(f"{path}:3: "), error

@@ -53,7 +53,7 @@ from ..geometry import transform as T
 from ..render import bsdf as B
 from ..render.scene import AreaEmitter, PathIntegrator, Scene, Sensor, Shape
 from ._tables import CONDUCTORS
-from ._xml import Loc, SceneFileError, fail, warn
+from ._xml import _NUMBER, Loc, SceneFileError, fail, warn
 
 __all__ = ["PbrtScene", "load_pbrt", "roughness_to_alpha"]
 
@@ -210,10 +210,9 @@ class _Reader:
         if bracket:
             i += 1
         while len(vals) < n and i < len(toks) and toks[i].kind == "word":
-            try:
-                vals.append(float(toks[i].text))
-            except ValueError:
+            if not _NUMBER.fullmatch(toks[i].text):  # C's syntax: not Python's 1_000 or nan
                 break
+            vals.append(float(toks[i].text))
             i += 1
         if bracket:
             if i >= len(toks) or toks[i].kind != "]":
@@ -260,10 +259,9 @@ class _Reader:
                                       f"{v.text!r}")
                 out.append(v.text == "true")
             return out
-        try:
-            nums = [float(v.text) for v in vals if v.kind == "word"]
-        except ValueError:
-            raise fail(decl.loc, f"{what}: {decl.text!r} needs numbers") from None
+        if not all(v.kind == "word" and _NUMBER.fullmatch(v.text) for v in vals):
+            raise fail(decl.loc, f"{what}: {decl.text!r} needs numbers")
+        nums = [float(v.text) for v in vals]
         if len(nums) != len(vals) or not np.all(np.isfinite(nums)):
             raise fail(decl.loc, f"{what}: {decl.text!r} needs finite numbers")
         if kind == "integer" and any(x != int(x) for x in nums):
