@@ -14,11 +14,16 @@ names the 1-minute load average before and after the scene.
 Scenes: the validation scenes (`tests/scenes/*_v05.xml`, `box_area_v3.xml`; bsdf + the light
 technique Mitsuba uses, at `--resolution`), the built-in `room` (Embree path), `tilted` and
 `boards-horizon` (bsdf, spherical, parallel, at `--resolution`), and the hard test scenes
-(32x32, in-kernel). Run it on a quiet machine (load < 0.5): the table says the load.
+(32x32, in-kernel). `--techniques study` takes instead the first technique set of
+`experiments/density_study.py` per scene and renders every scene at `--resolution`, so
+that `experiments/density_report.py --timings` can turn that study's equal-spp variances
+into equal time (relVar × time per pass, both relative to power's). Run it on a quiet
+machine (load < 0.5): the table says the load.
 
-Writes `results/bench/densities.{json,md}` (atomically).
+Writes `results/bench/densities.{json,md}` (`densities_study.*` with `--techniques study`;
+atomically).
 Usage: python benchmarks/bench_densities.py [--rounds 6] [--resolution 256x256] [--spp 16]
-       [--scenes box_area_v3 room ...]
+       [--scenes box_area_v3 room ...] [--techniques mitsuba|study]
 """
 
 import argparse
@@ -34,6 +39,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))  # the hard scenes
 sys.path.insert(0, str(ROOT / "experiments"))
 
+import density_study  # noqa: E402
 import hard_scenes as HS  # noqa: E402
 from validate_mitsuba import light_technique  # noqa: E402
 
@@ -50,11 +56,18 @@ SCENES = VALIDATION + BUILTIN + tuple(HS.SCENES)
 LIMIT = 1.25  # the done-criterion on the validation scenes
 
 
-def scene_and_techniques(name: str, width: int, height: int):
+def _resized(scene, width: int, height: int):
+    return dataclasses.replace(scene, sensor=dataclasses.replace(scene.sensor, width=width,
+                                                                 height=height))
+
+
+def scene_and_techniques(name: str, width: int, height: int, sets: str = "mitsuba"):
+    if sets == "study":
+        techniques = density_study.SETS.get(name, density_study.SETS["polygon"])[0]
+        return (_resized(density_study.load(name, width, height), width, height),
+                tuple(techniques.split(",")))
     if name in VALIDATION:
-        scene = load_scene(ROOT / "tests" / "scenes" / f"{name}.xml")
-        scene = dataclasses.replace(scene, sensor=dataclasses.replace(
-            scene.sensor, width=width, height=height))
+        scene = _resized(load_scene(ROOT / "tests" / "scenes" / f"{name}.xml"), width, height)
         return scene, ("bsdf", light_technique(scene, "auto")[0])
     if name in BUILTIN:
         return builtin_scene(name, width=width, height=height), ("bsdf", "spherical", "parallel")
@@ -112,20 +125,25 @@ def main():
     parser.add_argument("--resolution", default="256x256")
     parser.add_argument("--spp", type=int, default=16)
     parser.add_argument("--scenes", nargs="+", default=list(SCENES), choices=list(SCENES))
+    parser.add_argument("--techniques", choices=("mitsuba", "study"), default="mitsuba",
+                        help="bsdf + Mitsuba's light technique (validation scenes; the "
+                        "done-criterion) or density_study.py's first set per scene, every "
+                        "scene at --resolution (for density_report.py --timings)")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "bench")
     args = parser.parse_args()
     width, height = (int(v) for v in args.resolution.split("x"))
+    stem = "densities" if args.techniques == "mitsuba" else "densities_study"
     record = {"run": run_metadata(seed=0, config=vars(args) | {"out": str(args.out)}),
               "scenes": {}}
     with tqdm(total=len(args.scenes) * (args.rounds + 1) * len(METHODS), unit="render") as bar:
         for name in args.scenes:
             bar.set_description(name)
-            scene, techniques = scene_and_techniques(name, width, height)
+            scene, techniques = scene_and_techniques(name, width, height, args.techniques)
             before = os.getloadavg()[0]
             result = bench(scene, techniques, args.rounds, args.spp, bar)
             record["scenes"][name] = result | {"load": (before, os.getloadavg()[0])}
-            write_json(args.out / "densities.json", record)
-    write_text(args.out / "densities.md", table(record))
+            write_json(args.out / f"{stem}.json", record)
+    write_text(args.out / f"{stem}.md", table(record))
     print(table(record))
 
 

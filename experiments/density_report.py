@@ -7,12 +7,17 @@ the pixels ± its standard error (pixels draw independent random numbers, so the
 independent), and a ratio to power's is the ratio of the means with its standard error by
 the delta method over the pixels (paired: every method renders the same seeds). Time per
 pass: wall seconds / spp from the sidecars (compile excluded), the median over seeds of the
-paired ratio to power's; equal time = relVar × that ratio (variance ∝ 1 / samples).
+paired ratio to power's; equal time = relVar × that ratio (variance ∝ 1 / samples: the
+inverse efficiency relative to power's). With `--timings` (the `densities_study.json` of
+`benchmarks/bench_densities.py --techniques study`, run on a quiet machine at a larger
+film) the time ratios come from there for every scene and technique set it timed; the
+table says which source each row uses.
 Decomposition (where the variants exist): visibility = fixed-camera − unoccluded,
 directional = unoccluded.
 
 Writes `<results>/table.md` and prints it.
 Usage: python experiments/density_report.py [--results results/densities]
+       [--timings results/bench/densities_study.json]
 """
 
 import argparse
@@ -77,7 +82,28 @@ def _methods(cell):
     return [BASE] + sorted(m for m in cell if m != BASE)
 
 
-def table(found: dict, results: Path) -> str:
+def _bench_costs(timings: dict | None, scene: str, techniques: str) -> dict | None:
+    """The benchmark's median paired time-per-pass ratios to power's for this scene and
+    technique set, if it timed them."""
+    bench = (timings or {}).get("scenes", {}).get(scene)
+    if bench is None or ",".join(bench["techniques"]) != techniques:
+        return None
+    return bench["median_ratio"]
+
+
+def _timing_note(timings: dict | None) -> str:
+    if not timings:
+        return ("time per pass from the study's own renders (tiny films, per-render "
+                "overheads included, machine shared)")
+    run = timings["run"]["config"]
+    loads = [v for r in timings["scenes"].values() for v in r["load"]]
+    return (f"time per pass from benchmarks/bench_densities.py (`bench`: {run['resolution']}, "
+            f"{run['spp']} spp, {run['rounds']} alternating rounds, median paired ratio; "
+            f"1-minute load {min(loads):.2f}-{max(loads):.2f}) where it timed the scene's "
+            "set, else from the study's renders (`study`)")
+
+
+def table(found: dict, results: Path, timings: dict | None = None) -> str:
     meta = {}
     study = results / "study.json"
     if study.exists():
@@ -102,14 +128,18 @@ def table(found: dict, results: Path) -> str:
             fixed, unocc = c["fixed-camera"], c["unoccluded"]
             vis = {m: fixed[m][0] - unocc[m][0] for m in fixed if m in unocc}
             for m in _methods(vis):
-                r, se = ratio_se(vis[m], vis[BASE])
+                if not np.any(vis[BASE]):  # identical images: nothing but emitters occludes
+                    ratio = "— (no occluder: fixed-camera image = unoccluded)"
+                else:
+                    ratio = "{:.3f} ± {:.3f}".format(*ratio_se(vis[m], vis[BASE]))
                 lines.append(f"| {scene} | {techniques} | {m} | {fixed[m][0].mean():.3g} ± "
                              f"{fixed[m][0].std() / np.sqrt(fixed[m][0].size):.2g} | "
-                             f"{unocc[m][0].mean():.3g} | {vis[m].mean():.3g} | "
-                             f"{r:.3f} ± {se:.3f} |")
+                             f"{unocc[m][0].mean():.3g} | {vis[m].mean():.3g} | {ratio} |")
         lines.append("")
     lines += ["### Equal spp and equal time (the `full` variant where rendered, else "
               "`fixed-camera`)", "",
+              f"Equal time = relVar ratio × time-per-pass ratio (lower is better); "
+              f"{_timing_note(timings)}.", "",
               "| scene | techniques | method | relVar equal spp | ratio to power | "
               "time/pass ratio to power | ratio to power at equal time |",
               "|---|---|---|---|---|---|---|"]
@@ -120,21 +150,28 @@ def table(found: dict, results: Path) -> str:
                 continue
             cell = c[variant]
             base_rel, base_time, _ = cell[BASE]
+            bench = _bench_costs(timings, scene, techniques)
             for m in _methods(cell):
                 rel, times, _ = cell[m]
                 r, se = ratio_se(rel, base_rel)
-                cost = float(np.median(times / base_time))
+                if bench is not None and m in bench:
+                    cost, source = bench[m], "bench"
+                else:
+                    cost, source = float(np.median(times / base_time)), "study"
                 lines.append(f"| {scene} | {techniques} | {m} | {rel.mean():.3g} ± "
                              f"{rel.std() / np.sqrt(rel.size):.2g} | {r:.3f} ± {se:.3f} | "
-                             f"{cost:.2f} | {r * cost:.3f} |")
+                             f"{cost:.2f} ({source}) | {r * cost:.3f} |")
     return "\n".join(lines) + "\n"
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--results", type=Path, default=ROOT / "results" / "densities")
+    parser.add_argument("--timings", type=Path, help="benchmarks/bench_densities.py "
+                        "--techniques study's densities_study.json (quiet machine)")
     args = parser.parse_args()
-    text = table(collect(args.results), args.results)
+    timings = json.loads(args.timings.read_text()) if args.timings else None
+    text = table(collect(args.results), args.results, timings)
     write_text(args.results / "table.md", text)
     print(text)
 

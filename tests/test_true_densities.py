@@ -460,3 +460,50 @@ def test_furnace_unbiased_with_every_light_technique(densities, technique):
     se = np.sqrt(result.layers["variance"][..., 0].astype(np.float64).sum()) / image.size
     error = image.mean() - 1.5
     assert abs(error) < 4 * se, f"error {error:+.4f} vs bound {4 * se:.4f}"
+
+
+def test_embree_crossings_give_the_in_kernel_densities():
+    """Beyond the in-kernel sum: the lights each ray crosses, enumerated by Embree on the
+    emitting triangles alone (`geometry.CrossingTracer`: repeated closest hits), give every
+    light slot the same true density as the sum over all 8 lights
+    (`integrator.true_light_densities`), on rays from a plane under two overlapping layers
+    of lights, one of them edge to edge (2-3 crossings on many rays; exact to 1e-12 on every
+    ray of this seed, though float32 traversal within rounding of an edge could differ)."""
+    import render_helpers as H
+
+    from jaxmis.geometry import CrossingTracer
+    from jaxmis.render import integrator as I
+    from jaxmis.render.prepare import prepare
+    from jaxmis.render.render import RenderConfig
+
+    low = [((0.6 * i - 0.3, 0.6 * j - 0.3, 1.0), (0.3, 0.3), 2.0)
+           for i in range(2) for j in range(2)]  # edge to edge
+    high = [((0.6 * i, 0.0, 1.6), (0.28, 0.28), 3.0) for i in range(2)]
+    lights = tuple(low + high) + H.RECT_LIGHTS[1:]
+    config = RenderConfig(techniques=("bsdf", "area", "spherical"), light_selection="power",
+                          densities="split")
+    p = prepare(H.rect_scene(lights), config, dtype=jnp.float64)
+    assert len(p.techniques.light_kinds) == 8
+    emitting = np.flatnonzero(np.asarray(p.arrays.prim_light) >= 0)
+    crossings = CrossingTracer(np.asarray(p.arrays.vertices), np.asarray(p.arrays.faces)[emitting],
+                               np.asarray(p.arrays.prim_light)[emitting], max_hits=4)
+    rng = np.random.default_rng(3)
+    k = 4096
+    x = np.column_stack([rng.uniform(-0.6, 0.6, (k, 2)), np.zeros(k)])
+    z = np.sqrt(rng.uniform(0, 1, k))  # cosine-distributed
+    phi = rng.uniform(0, 2 * np.pi, k)
+    w = np.column_stack([np.sqrt(1 - z * z) * np.cos(phi), np.sqrt(1 - z * z) * np.sin(phi), z])
+    ids, count = crossings.groups(x, w)
+    assert count.max() <= 4 and (count >= 2).sum() > k // 16, np.bincount(count)
+    sh = I.Shading(*[None] * len(I.Shading._fields))._replace(
+        x=Vec3(*(jnp.asarray(c) for c in x.T)), n=_bcast(N_UP, k))
+    wv = Vec3(*(jnp.asarray(c) for c in w.T))
+    every, gathered = jax.jit(lambda sh, wv, ids: tuple(
+        I.true_light_densities(p.arrays, p.techniques, sh, wv, subset)[0]
+        for subset in (None, tuple(ids.T))))(sh, wv, jnp.asarray(ids))
+    for slot, (a, b) in enumerate(zip(every, gathered)):
+        if a is None:
+            continue
+        a, b = np.asarray(a), np.asarray(b)
+        assert (a > 0).sum() > k // 8
+        np.testing.assert_allclose(b, a, rtol=1e-12, atol=0, err_msg=f"slot {slot}")

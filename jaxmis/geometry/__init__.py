@@ -2,6 +2,7 @@
 
 from .brute import brute_force_closest_hit as brute_force_closest_hit
 from .camera import PerspectiveCamera as PerspectiveCamera
+from .embree import CrossingTracer as CrossingTracer
 from .embree import Hits as Hits
 from .embree import RayTracer as RayTracer
 from .hits import SurfaceHit as SurfaceHit

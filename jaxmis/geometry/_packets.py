@@ -96,6 +96,16 @@ class TriangleScene:
         """Whether anything is hit with `0 < t < tmax` (float32 `[N]`), into `out` (bool)."""
         _occluded(_occluded16, self.pointer, o, d, tmax, out)
 
+    def crossed_groups(self, o, d, group, ids, count):
+        """Every distinct `group[prim]` (int32 `[F]`) that the rays `o + t d`, `t > 0`, cross,
+        nearest first, into `ids` (int32 `[N, M]`, -1 padded), and into `count` (int32 `[N]`)
+        how many were found, `M + 1` where there may be more than `M` (some are missing).
+
+        Repeated closest hits, each query starting just past the last hit (`tnear` advanced by
+        2^-20 of `t`), until a lane misses: a crossing within that distance behind another is
+        skipped, as are hits of a group already found (a rectangle's second triangle)."""
+        _crossed_groups(_intersect16, self.pointer, o, d, group, ids, count)
+
 
 @njit(nogil=True, cache=True)
 def _packet():
@@ -145,3 +155,49 @@ def _occluded(query, scene, o, d, tmax, out):
         query(valid.ctypes.data, scene, packet.ctypes.data, 0)
         for j in range(min(_LANES, n - start)):
             out[start + j] = packet[_TFAR, j] == -np.inf  # Embree's mark of a blocked ray
+
+
+_ADVANCE = np.float32(1.0 + 2.0 ** -20)  # tnear past a hit, relative to its t
+_TINY = np.float32(1e-30)  # tnear past a hit at t = 0
+
+
+@njit(nogil=True, cache=True)
+def _crossed_groups(query, scene, o, d, group, ids, count):
+    packet, valid = _packet()
+    bits = packet.view(np.uint32)
+    n, m = ids.shape
+    none = np.empty(0, np.float32)
+    ids[:] = -1
+    count[:] = 0
+    for start in range(0, n, _LANES):
+        _load(packet, valid, o, d, none, start, n)
+        lanes = min(_LANES, n - start)
+        # each query finds a new triangle further along: at most all of them
+        for _ in range(group.shape[0] + 1):
+            query(valid.ctypes.data, scene, packet.ctypes.data, 0)
+            active = False
+            for j in range(lanes):
+                if valid[j] == 0:
+                    continue
+                if bits[_GEOM, j] == _INVALID:
+                    valid[j] = 0
+                    continue
+                i = start + j
+                g = group[bits[_PRIM, j]]
+                new = True
+                for k in range(min(count[i], m)):
+                    new = new and ids[i, k] != g
+                if new:
+                    if count[i] < m:
+                        ids[i, count[i]] = g
+                    count[i] += 1
+                if count[i] > m:  # overflow: known, stop this ray
+                    valid[j] = 0
+                    continue
+                t = packet[_TFAR, j]
+                packet[_TNEAR, j] = t * _ADVANCE + _TINY
+                packet[_TFAR, j] = np.inf
+                bits[_GEOM, j] = _INVALID
+                active = True
+            if not active:
+                break

@@ -23,7 +23,7 @@ from ._packets import TriangleScene
 from .mesh import TriangleMesh
 from .sphere import Spheres, spheres_closest_hit
 
-__all__ = ["Hits", "RayTracer"]
+__all__ = ["CrossingTracer", "Hits", "RayTracer"]
 
 #: Origin offset as a fraction of the largest absolute scene coordinate.
 RELATIVE_EPSILON = 1e-4
@@ -225,3 +225,43 @@ class RayTracer:
         a = self.offset_origin(p, n_p, q - p)
         b = self.offset_origin(q, n_q, p - q)
         return ~self.occluded(a, b - a, 1.0)
+
+
+class CrossingTracer:
+    """Which groups of triangles (e.g. the lights of a scene's emitting triangles) each ray
+    crosses, all of them, not only the nearest: an Embree scene of those triangles only,
+    queried repeatedly along each ray (`_packets.TriangleScene.crossed_groups`).
+
+    **Arguments:**
+
+    - `vertices` `[V, 3]`, `faces` `[F, 3]`: the triangles; `group` `[F]` int: each one's group.
+    - `max_hits`: groups recorded per ray (`M`).
+    - `threads`, `chunk_size`: as for `RayTracer`.
+
+    Traversal is in float32: within its rounding of an edge a ray may be given a triangle
+    that an exact test rejects (harmless where the caller tests exactly, as the crossing
+    densities do) or lose one that it accepts. Triangles that overlap in one plane are hit
+    at the same `t`: only one of them is found (see `crossed_groups`).
+    """
+
+    def __init__(self, vertices, faces, group, *, max_hits: int = 8,
+                 threads: int | None = None, chunk_size: int = 1 << 16):
+        self.group = np.ascontiguousarray(group, np.int32)
+        self.max_hits = int(max_hits)
+        self._scene = TriangleScene(vertices, faces)
+        self._tracer = RayTracer(threads=threads, chunk_size=chunk_size)  # its thread pool
+
+    def groups(self, origins: Float[np.ndarray, "N 3"], dirs: Float[np.ndarray, "N 3"]
+               ) -> tuple[Int[np.ndarray, "N M"], Int[np.ndarray, " N"]]:
+        """`(ids, count)`: per ray the distinct groups crossed at `t > 0`, nearest first
+        (`[N, max_hits]`, -1 padded), and how many (`max_hits + 1`: more, some missing)."""
+        o, d = (np.ascontiguousarray(a, np.float32)
+                for a in RayTracer._rays(origins, dirs))
+        ids = np.empty((len(o), self.max_hits), np.int32)
+        count = np.empty(len(o), np.int32)
+
+        def work(sl):
+            self._scene.crossed_groups(o[sl], d[sl], self.group, ids[sl], count[sl])
+
+        self._tracer._map(work, len(o))
+        return ids, count

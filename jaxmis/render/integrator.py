@@ -623,6 +623,42 @@ def light_crossings(scene: SceneArrays, techniques: TechniqueSet, x: Vec3, n: Ve
     return {name: tuple(d[name] for d in per_light) for name in names}
 
 
+def gathered_light_crossings(scene: SceneArrays, techniques: TechniqueSet, x: Vec3, n: Vec3,
+                             w: Vec3, lights) -> dict:
+    """`light_crossings` for given lights only: `lights` a tuple of `[K]` light indices (-1
+    none), e.g. the ones each ray crosses (`geometry.CrossingTracer`); returns `{technique:
+    (density of lights[0], ...)}` (zero at -1), so that the cost grows with the crossings a
+    ray may have, not with the scene's lights."""
+    names = tuple(dict.fromkeys(t for t in techniques.names if t != BSDF))
+    out = {name: [] for name in names}
+    for idx in lights:
+        d = L.crossing_densities(names, _gather_lights(scene, jnp.maximum(idx, 0)), x, n, w)
+        for name in names:
+            out[name].append(jnp.where(idx >= 0, d[name], 0.0))
+    return {name: tuple(v) for name, v in out.items()}
+
+
+def true_light_densities(scene: SceneArrays, techniques: TechniqueSet, sh: Shading, w: Vec3,
+                         lights=None) -> tuple:
+    """`(totals, crossings)`: per slot, the true density of direction `w` for a light slot
+    (`None` for BSDF slots), the sum over the lights it can pick of its probability of
+    picking each times the light's crossing density, and the crossing densities summed.
+    Over every light (`light_crossings`), or, given `lights` (a tuple of `[K]` indices, -1
+    none, holding every light the ray crosses), over those only (`gathered_light_crossings`;
+    the same totals)."""
+    if lights is None:
+        crossings = materialize(lambda w: light_crossings(scene, techniques, sh.x, sh.n, w), w)
+        terms = lambda j, name: [(i, crossings[name][i])  # noqa: E731
+                                 for i in _slot_lights(techniques, j)]
+    else:
+        crossings = materialize(lambda w: gathered_light_crossings(
+            scene, techniques, sh.x, sh.n, w, lights), w)
+        terms = lambda j, name: list(zip(lights, crossings[name]))  # noqa: E731
+    return tuple(None if name == BSDF else
+                 sum(_selection_weight(scene, techniques, sh, j, i) * d for i, d in terms(j, name))
+                 for j, name in enumerate(techniques.names)), crossings
+
+
 def evaluate(scene: SceneArrays, techniques: TechniqueSet, sh: Shading, hit_prim, visible,
              eps: float, hit_t=None, densities: str = "split"):
     """Integrand and every technique's density at each slot's sample, as
@@ -664,15 +700,9 @@ def evaluate(scene: SceneArrays, techniques: TechniqueSet, sh: Shading, hit_prim
         row = []
         if densities == "true":
             # every light each slot can pick, weighted by its probability of picking it
-            crossings = materialize(lambda w: light_crossings(scene, techniques, sh.x, sh.n,
-                                                              w), w)
-            for j, name_j in enumerate(techniques.names):
-                if name_j == BSDF:
-                    row.append(jnp.where(keep, p_bsdf, 0.0))
-                    continue
-                total = sum(_selection_weight(scene, techniques, sh, j, i) * crossings[name_j][i]
-                            for i in _slot_lights(techniques, j))
-                row.append(jnp.where(keep, total, 0.0))
+            totals, crossings = true_light_densities(scene, techniques, sh, w)
+            row = [jnp.where(keep, p_bsdf if total is None else total, 0.0)
+                   for total in totals]
             finite = [a for d in crossings.values() for a in d]
         else:
             # first hit: a light technique's density is that of the light `light` times its
