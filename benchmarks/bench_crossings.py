@@ -12,6 +12,7 @@ on the non-emitting triangles, cosine-distributed directions about their normals
 slot's true density needs one such ray per sample). Per scene, `--rounds` alternating rounds
 of both routes (round 0 compiles and is discarded), medians; the densities of the two routes
 are compared (max relative difference over rays that cross at most `--max-hits` lights).
+`--rounds 0` only compiles (JAX's persistent cache keeps the kernels for a timed run).
 
 Writes `results/bench/crossings.{json,md}` (atomically).
 Usage: python benchmarks/bench_crossings.py [--lights 20 32 64] [--rays 65536] [--rounds 5]
@@ -102,6 +103,8 @@ def bench(num_lights: int, rays: int, rounds: int, max_hits: int) -> dict:
             if r:
                 for key, value in spent.items():
                     times[key].append(value)
+    if not rounds:
+        return None
     full, part = np.asarray(full, np.float64), np.asarray(part, np.float64)
     complete = count <= max_hits
     scale = np.maximum(np.abs(full), 1e-30)
@@ -146,10 +149,15 @@ def main():
               "scenes": []}
     for n in args.lights:
         before = os.getloadavg()[0]
-        record["scenes"].append(bench(n, args.rays, args.rounds, args.max_hits)
-                                | {"load": (before, os.getloadavg()[0])})
+        result = bench(n, args.rays, args.rounds, args.max_hits)
+        if result is None:
+            continue
+        record["scenes"].append(result | {"load": (before, os.getloadavg()[0])})
         write_json(args.out / "crossings.json", record)
         print(f"{n} lights: {record['scenes'][-1]['median']}", flush=True)
+    if not args.rounds:
+        print("--rounds 0: compiled (and in the persistent cache); no timings")
+        return
     write_text(args.out / "crossings.md", table(record))
     print(table(record))
 

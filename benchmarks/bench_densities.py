@@ -20,6 +20,9 @@ that `experiments/density_report.py --timings` can turn that study's equal-spp v
 into equal time (relVar × time per pass, both relative to power's). Run it on a quiet
 machine (load < 0.5): the table says the load.
 
+`--rounds 0` only compiles every kernel (JAX's persistent cache keeps them), so that a timed
+run on a quiet machine later spends no time compiling.
+
 Writes `results/bench/densities.{json,md}` (`densities_study.*` with `--techniques study`;
 atomically).
 Usage: python benchmarks/bench_densities.py [--rounds 6] [--resolution 256x256] [--spp 16]
@@ -85,6 +88,8 @@ def bench(scene, techniques, rounds: int, spp: int, bar) -> dict:
             if r:
                 times[method].append(stats["wall_seconds"] / stats["spp"])
             bar.update(1)
+    if not rounds:
+        return None
     t = {m: np.asarray(v) for m, v in times.items()}
     ratios = {m: t[m] / t["power"] for m in METHODS}
     ratios["true / split (power)"] = t["power-true"] / t["power"]
@@ -141,8 +146,13 @@ def main():
             scene, techniques = scene_and_techniques(name, width, height, args.techniques)
             before = os.getloadavg()[0]
             result = bench(scene, techniques, args.rounds, args.spp, bar)
+            if not args.rounds:
+                continue
             record["scenes"][name] = result | {"load": (before, os.getloadavg()[0])}
             write_json(args.out / f"{stem}.json", record)
+    if not args.rounds:
+        print("--rounds 0: the kernels are compiled (and in the persistent cache); no timings")
+        return
     write_text(args.out / f"{stem}.md", table(record))
     print(table(record))
 

@@ -210,14 +210,16 @@ def test_sphere_far_side_area_sample_sees_the_near_side():
 
 
 def test_densities_option_checked_recorded_and_on_the_command_line(tmp_path, capsys):
-    """A bad mode and a scene with more lights than true densities take are refused naming
-    the option and the limit; `--densities` reaches the sidecar and the checkpoint key."""
+    """A bad mode, and a scene with more lights than the in-kernel sum of true densities
+    takes where no Embree enumeration replaces it (intersect 'kernel', the path integrator),
+    are refused naming the option and the limit; `--densities` reaches the sidecar and the
+    checkpoint key."""
     import hard_scenes as HS
 
     from jaxmis.cli import main
     from jaxmis.render.integrator import TRUE_DENSITIES_MAX_LIGHTS
     from jaxmis.render.prepare import prepare
-    from jaxmis.render.render import RenderConfig
+    from jaxmis.render.render import RenderConfig, render
     from jaxmis.render.scene import Scene
 
     with pytest.raises(ValueError, match="densities: expected one of auto, split, true"):
@@ -226,9 +228,14 @@ def test_densities_option_checked_recorded_and_on_the_command_line(tmp_path, cap
     lights = tuple(HS._light((0.1 * i, 0.0, 1.5), (0.04, 0.04), 1.0)
                    for i in range(TRUE_DENSITIES_MAX_LIGHTS + 1))
     many = Scene("many", many.sensor, many.shapes + lights)
-    with pytest.raises(ValueError, match=f"at most {TRUE_DENSITIES_MAX_LIGHTS} lights.*has "
-                       f"{TRUE_DENSITIES_MAX_LIGHTS + 2}"):
-        prepare(many, RenderConfig(densities="true"))
+    with pytest.raises(ValueError, match=f"intersect 'kernel' .* at most "
+                       f"{TRUE_DENSITIES_MAX_LIGHTS} lights.*has {TRUE_DENSITIES_MAX_LIGHTS + 2}"):
+        prepare(many, RenderConfig(densities="true", intersect="kernel"))
+    with pytest.raises(ValueError, match=f"integrator 'path' .* at most "
+                       f"{TRUE_DENSITIES_MAX_LIGHTS} lights"):
+        render(many, RenderConfig(densities="true", integrator="path", spp=1), progress=False)
+    # beyond the limit Embree enumerates each ray's crossings (test_crossings_route_renders_...)
+    assert prepare(many, RenderConfig(densities="true")).crossings is not None
     assert prepare(many, RenderConfig(densities="split")).densities == "split"
     # 'auto' (the default): true densities up to the limit, else split
     assert prepare(many, RenderConfig()).densities == "split"
@@ -462,6 +469,17 @@ def test_furnace_unbiased_with_every_light_technique(densities, technique):
     assert abs(error) < 4 * se, f"error {error:+.4f} vs bound {4 * se:.4f}"
 
 
+def _layered_lights():
+    """Eight rectangle lights over the closed-form plane: four edge to edge at height 1, two
+    above them at 1.6, two of `render_helpers.RECT_LIGHTS`."""
+    import render_helpers as H
+
+    low = [((0.6 * i - 0.3, 0.6 * j - 0.3, 1.0), (0.3, 0.3), 2.0)
+           for i in range(2) for j in range(2)]
+    high = [((0.6 * i, 0.0, 1.6), (0.28, 0.28), 3.0) for i in range(2)]
+    return tuple(low + high) + H.RECT_LIGHTS[1:]
+
+
 def test_embree_crossings_give_the_in_kernel_densities():
     """Beyond the in-kernel sum: the lights each ray crosses, enumerated by Embree on the
     emitting triangles alone (`geometry.CrossingTracer`: repeated closest hits), give every
@@ -476,10 +494,7 @@ def test_embree_crossings_give_the_in_kernel_densities():
     from jaxmis.render.prepare import prepare
     from jaxmis.render.render import RenderConfig
 
-    low = [((0.6 * i - 0.3, 0.6 * j - 0.3, 1.0), (0.3, 0.3), 2.0)
-           for i in range(2) for j in range(2)]  # edge to edge
-    high = [((0.6 * i, 0.0, 1.6), (0.28, 0.28), 3.0) for i in range(2)]
-    lights = tuple(low + high) + H.RECT_LIGHTS[1:]
+    lights = _layered_lights()
     config = RenderConfig(techniques=("bsdf", "area", "spherical"), light_selection="power",
                           densities="split")
     p = prepare(H.rect_scene(lights), config, dtype=jnp.float64)
@@ -507,3 +522,27 @@ def test_embree_crossings_give_the_in_kernel_densities():
         a, b = np.asarray(a), np.asarray(b)
         assert (a > 0).sum() > k // 8
         np.testing.assert_allclose(b, a, rtol=1e-12, atol=0, err_msg=f"slot {slot}")
+
+
+def test_crossings_route_renders_as_the_in_kernel_sum(monkeypatch):
+    """Beyond `TRUE_DENSITIES_MAX_LIGHTS` (lowered to 4 here) a true-density render takes
+    each ray's crossed lights from Embree (`PreparedScene.crossings`); the image, the
+    variance layer and α equal the in-kernel sum's render (same seed) to float32 rounding."""
+    import render_helpers as H
+
+    from jaxmis.render import prepare as P
+    from jaxmis.render.render import RenderConfig, render
+
+    scene = H.rect_scene(_layered_lights())
+    cfg = RenderConfig(strategy="optimal", techniques=("bsdf", "area", "spherical"), spp=4,
+                       seed=2, layers=True, densities="true", intersect="embree",
+                       resolution=(8, 8))
+    summed = render(scene, cfg, progress=False)
+    monkeypatch.setattr(P, "TRUE_DENSITIES_MAX_LIGHTS", 4)
+    assert P.prepare(scene, cfg).crossings is not None
+    enumerated = render(scene, cfg, progress=False)
+    assert enumerated.stats["densities"] == "true"
+    for a, b in ((summed.image, enumerated.image),
+                 (summed.layers["variance"], enumerated.layers["variance"]),
+                 (summed.layers["alpha"], enumerated.layers["alpha"])):
+        np.testing.assert_allclose(b, a, rtol=1e-5, atol=1e-5)

@@ -638,6 +638,18 @@ def gathered_light_crossings(scene: SceneArrays, techniques: TechniqueSet, x: Ve
     return {name: tuple(v) for name, v in out.items()}
 
 
+def _crossed_lights(techniques: TechniqueSet, ids, own) -> tuple:
+    """The lights whose crossings a ray's true densities sum (`[K]` each, -1 none): those
+    Embree found it crossing (`ids` `[K, M]`), every sphere light (not in Embree's emitter
+    scene), and `own`, the light its slot sampled, unless found (Embree's float32 traversal
+    may lose a sampled point within rounding of the light's edge)."""
+    found = [ids[:, m] for m in range(ids.shape[1])]
+    spheres = [i for i, kind in enumerate(techniques.light_kinds) if kind == L.SPHERE]
+    counted = functools.reduce(jnp.logical_or, [f == own for f in found] +
+                               [own == i for i in spheres])
+    return (*found, jnp.where(counted, -1, own), *(jnp.full_like(own, i) for i in spheres))
+
+
 def true_light_densities(scene: SceneArrays, techniques: TechniqueSet, sh: Shading, w: Vec3,
                          lights=None) -> tuple:
     """`(totals, crossings)`: per slot, the true density of direction `w` for a light slot
@@ -660,7 +672,7 @@ def true_light_densities(scene: SceneArrays, techniques: TechniqueSet, sh: Shadi
 
 
 def evaluate(scene: SceneArrays, techniques: TechniqueSet, sh: Shading, hit_prim, visible,
-             eps: float, hit_t=None, densities: str = "split"):
+             eps: float, hit_t=None, densities: str = "split", crossed=None):
     """Integrand and every technique's density at each slot's sample, as
     `(f, pdfs, blame)`: `f[s]` an `RGB`, `pdfs[s][i]` arrays `[K]`; `blame[s]` `[K]` names
     what a non-finite sample comes from: the light it reached where the light's radiance,
@@ -677,6 +689,9 @@ def evaluate(scene: SceneArrays, techniques: TechniqueSet, sh: Shading, hit_prim
     the direction over every light its ray crosses (`light_crossings`), and a light
     sample's integrand the radiance of the first hit along its direction (another light
     in front of the sampled one, a sphere's near side), zero behind an occluder.
+    `crossed[s]` (true densities; `[K, M]`, -1 padded): the polygon lights that slot `s`'s ray
+    crosses (`geometry.CrossingTracer`); the densities then sum over those, the sphere lights
+    and the slot's own sampled light only (`gathered_light_crossings`), not every light.
     """
     frame = frame_from_normal(sh.n)
     fs, pdf_rows, blame = [], [], []
@@ -700,7 +715,9 @@ def evaluate(scene: SceneArrays, techniques: TechniqueSet, sh: Shading, hit_prim
         row = []
         if densities == "true":
             # every light each slot can pick, weighted by its probability of picking it
-            totals, crossings = true_light_densities(scene, techniques, sh, w)
+            totals, crossings = true_light_densities(
+                scene, techniques, sh, w,
+                None if crossed is None else _crossed_lights(techniques, crossed[s], sh.light[s]))
             row = [jnp.where(keep, p_bsdf if total is None else total, 0.0)
                    for total in totals]
             finite = [a for d in crossings.values() for a in d]

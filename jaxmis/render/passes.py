@@ -279,10 +279,11 @@ def _emitters_first(arrays: SceneArrays, rays, st: Static):
 
 
 @functools.partial(jax.jit, static_argnames=("st", "full"))
-def _evaluate_embree(arrays: SceneArrays, sh, tri_prim, tri_t, tri_blocked, first=None, *,
-                     st: Static, full=False):
+def _evaluate_embree(arrays: SceneArrays, sh, tri_prim, tri_t, tri_blocked, first=None,
+                     crossed=None, *, st: Static, full=False):
     """Evaluation from Embree's technique-ray triangle hits (`[S, K]`) plus sphere hits;
-    `first`: `_shade_rays`' emitter hits, whose occlusion `tri_blocked` then holds."""
+    `first`: `_shade_rays`' emitter hits, whose occlusion `tri_blocked` then holds;
+    `crossed` (`[S, K, M]`): the lights each ray crosses (`_enumerate_crossings`), or None."""
     rays = rays_of(sh, st.techniques, st.eps, st.densities)
     first = first or (None,) * len(rays)
     queries = [(o, d, tri_t[s].astype(o.x.dtype), tri_prim[s]) if closest
@@ -299,7 +300,7 @@ def _evaluate_embree(arrays: SceneArrays, sh, tri_prim, tri_t, tri_blocked, firs
     hit_prim = tuple(p for _, p in hits)
     visible = tuple(p < 0 for _, p in hits)
     parts = evaluate(arrays, st.techniques, sh, hit_prim, visible, st.eps,
-                     tuple(t for t, _ in hits), st.densities)
+                     tuple(t for t, _ in hits), st.densities, crossed)
     if full:
         return parts, jnp.stack(hit_prim), jnp.stack(visible)
     return parts
@@ -394,13 +395,28 @@ def _trace_embree(p: PreparedScene, arrays, cam, seed, pass0, pixels, st: Static
     ro, rd, rt = np.asarray(ro), np.asarray(rd), np.asarray(rt)
     t3 = time.perf_counter()
     hit_prim, hit_t, blocked = embree_technique_hits(p, tech.names, ro, rd, rt, first)
+    crossed = (None if p.crossings is None else
+               _put(pixels, _enumerate_crossings(p.crossings, ro, rd), slot_axis=True))
     t4 = time.perf_counter()
     timing["jax"] += (t1 - t0) + (t3 - t2)
     timing["embree"] += (t2 - t1) + (t4 - t3)
     hit_prim, hit_t, blocked = (_put(pixels, a, slot_axis=True)
                                 for a in (hit_prim, hit_t, blocked))
-    out = _evaluate_embree(arrays, sh, hit_prim, hit_t, blocked, first, st=st, full=full)
+    out = _evaluate_embree(arrays, sh, hit_prim, hit_t, blocked, first, crossed, st=st,
+                           full=full)
     return out, sh, cam_prim
+
+
+def _enumerate_crossings(crossings, ro, rd) -> np.ndarray:
+    """`[S, K, M]`: the lights each technique ray (`ro`, `rd` `[S, K, 3]`) crosses, found by
+    Embree (`PreparedScene.crossings`; true densities beyond the in-kernel sum's limit)."""
+    ids, counts = zip(*(crossings.groups(o, d) for o, d in zip(ro, rd)))
+    if max(int(c.max()) for c in counts) > crossings.max_hits:
+        raise RuntimeError(
+            f"densities 'true': a ray crosses more than {crossings.max_hits} lights "
+            "(prepare.CROSSINGS_MAX_HITS, the lights enumerated per ray beyond "
+            "integrator.TRUE_DENSITIES_MAX_LIGHTS lights); render with densities 'split'")
+    return np.stack(ids)
 
 
 def _seen_prefix(tracer, o, d, prim, pixels, seen, npasses: int, timing: dict):

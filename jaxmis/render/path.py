@@ -82,7 +82,7 @@ from .integrator import (
     stack_evaluation,
 )
 from .passes import MAX_PASSES_PER_CALL, Static, _sample_passes, _sample_pixels, _samples
-from .prepare import PreparedScene, prepare
+from .prepare import PreparedScene, prepare, too_many_lights_for_true
 from .vec import Vec3
 
 INTEGRATORS = ("direct", "path")
@@ -344,6 +344,9 @@ def render_path(scene, config, *, progress: bool = True, max_depth: int, rr_dept
     if budget is None:
         strategy.check(spp)
     prepared = prepare(scene, config)
+    if prepared.crossings is not None:
+        raise ValueError(too_many_lights_for_true(
+            scene.name, len(prepared.techniques.light_kinds), "integrator 'path'"))
     tech = prepared.techniques
     counts = (1,) * len(tech)
     cam = prepared.camera

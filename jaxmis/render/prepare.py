@@ -6,7 +6,7 @@ import dataclasses
 import jax.numpy as jnp
 import numpy as np
 
-from ..geometry import PerspectiveCamera, RayTracer, Spheres, TriangleMesh, merge
+from ..geometry import CrossingTracer, PerspectiveCamera, RayTracer, Spheres, TriangleMesh, merge
 from ..geometry.inkernel import TriangleLayout, pair_parallelograms
 from . import bsdf as B
 from . import lights as L
@@ -29,6 +29,10 @@ EMITTERS_FIRST_MAX_ROWS = 16
 #: unchanged). Gathering them costs more than it saves where they are many.
 SPLIT_MAX_SHARE = 0.25
 PROBE_SIDE = 64
+#: Densities 'true' beyond `TRUE_DENSITIES_MAX_LIGHTS` lights: Embree enumerates the polygon
+#: lights each technique ray crosses (`geometry.CrossingTracer`), at most this many per ray
+#: (a render whose ray crosses more stops, naming it), and the kernel sums those only
+CROSSINGS_MAX_HITS = 8
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,6 +56,19 @@ class PreparedScene:
     emitters_first: TriangleLayout | None = None
     split_materials: bool = False  # see `SPLIT_MAX_SHARE`
     densities: str = "split"  # `RenderConfig.densities`, 'auto' resolved
+    # true densities beyond `TRUE_DENSITIES_MAX_LIGHTS` lights: the emitting triangles'
+    # crossing enumerator (Embree path)
+    crossings: CrossingTracer | None = None
+
+
+def too_many_lights_for_true(scene_name: str, lights: int, where: str) -> str:
+    """The refusal of densities 'true' beyond the in-kernel sum's limit, `where` it has no
+    Embree enumeration of the crossings."""
+    return (f"densities 'true' with {where} sums every light's density at every sample and "
+            f"takes at most {TRUE_DENSITIES_MAX_LIGHTS} lights (one per rectangle, sphere or "
+            f"mesh emitter triangle); scene {scene_name!r} has {lights}: use densities 'split'"
+            " (or, for the direct integrator, intersect 'embree' or 'auto': Embree then "
+            "enumerates the lights each ray crosses)")
 
 
 def _lights_of(shape) -> list:
@@ -118,11 +135,6 @@ def prepare(scene: Scene, config, dtype=jnp.float32) -> PreparedScene:
                          f"{', '.join(DENSITY_OPTIONS)}")
     if densities == "auto":
         densities = "true" if len(light_list) <= TRUE_DENSITIES_MAX_LIGHTS else "split"
-    if densities == "true" and len(light_list) > TRUE_DENSITIES_MAX_LIGHTS:
-        raise ValueError(
-            f"densities 'true' sums every light's density at every sample and takes at most "
-            f"{TRUE_DENSITIES_MAX_LIGHTS} lights (one per rectangle, sphere or mesh emitter "
-            f"triangle); scene {scene.name!r} has {len(light_list)}: use densities 'split'")
     table = L.LightTable.from_list(light_list, dtype=dtype)
     techniques = TechniqueSet.build(config.techniques, config.light_selection,
                                     [light.kind for light in light_list], groups)
@@ -150,8 +162,13 @@ def prepare(scene: Scene, config, dtype=jnp.float32) -> PreparedScene:
     layout = (pair_parallelograms(mesh_v, mesh_f, emits) if num_tri <= 2 * IN_KERNEL_MAX_ROWS
               else None)
     rows = len(layout.quads) + len(layout.singles) if layout else num_tri
+    # beyond the in-kernel sum's limit, true densities enumerate crossings with Embree
+    enumerate_crossings = densities == "true" and len(light_list) > TRUE_DENSITIES_MAX_LIGHTS
     in_kernel = (config.intersect == "kernel" or config.intersect == "auto"
-                 and rows <= IN_KERNEL_MAX_ROWS)
+                 and rows <= IN_KERNEL_MAX_ROWS and not enumerate_crossings)
+    if enumerate_crossings and in_kernel:
+        raise ValueError(too_many_lights_for_true(scene.name, len(light_list),
+                                                  "intersect 'kernel'"))
     users = [[] for _ in materials]
     for s in scene.shapes:
         users[material_id[s.material]].append(_shape_name(s, scene))
@@ -166,12 +183,16 @@ def prepare(scene: Scene, config, dtype=jnp.float32) -> PreparedScene:
         if len(rows.quads) + len(rows.singles) <= EMITTERS_FIRST_MAX_ROWS:
             emitters_first = rows
     triangles = layout if in_kernel else None
+    crossings = (CrossingTracer(mesh_v, mesh_f[emitting], prim_light[emitting],
+                                max_hits=CROSSINGS_MAX_HITS, threads=config.threads)
+                 if enumerate_crossings and len(emitting) else None)
     kinds = arrays.materials.kinds  # those present
     split = (B.LAMBERTIAN in kinds and len(kinds) > 1 and _microfacet_share(
         tracer, camera, np.asarray(arrays.materials.kind)[prim_material]) <= SPLIT_MAX_SHARE)
     return PreparedScene(tracer, arrays, camera, techniques, in_kernel, material_names,
                          tuple(light_names), config.camera_jitter, config.visibility,
-                         emitter_tracer, triangles, emitters_first, bool(split), densities)
+                         emitter_tracer, triangles, emitters_first, bool(split), densities,
+                         crossings)
 
 
 def _microfacet_share(tracer: RayTracer, camera: PerspectiveCamera, prim_kind) -> float:
