@@ -423,7 +423,10 @@ def markdown(res) -> str:
     lines += ["## Roofline (256x256, each kernel alone, per sample)", "",
               f"Peak of {peak['cores']} AVX2 cores at {peak['ghz']:.2f} GHz: "
               f"{peak['gflops']:.0f} GFLOP/s; numpy copy: {peak['copy_gb_s']:.1f} GB/s "
-              "(one thread). FLOPs and bytes: XLA's cost analysis of the compiled kernel.", "",
+              "(one thread). FLOPs and bytes: XLA's cost analysis of the compiled kernel, "
+              "which counts a loop body once (the in-kernel primitive loops, a call's scan "
+              "over its passes): those rows understate the work; "
+              "`benchmarks/profile_kernels.py` gives the time by source line.", "",
               "| scene | kernel | ns | FLOPs | transc. | bytes | GFLOP/s | GB/s |",
               "|---|---|---|---|---|---|---|---|"]
     for r in res["roofline"]:
