@@ -3,7 +3,7 @@ integrator: the issue-23 table.
 
     python experiments/published_scenes.py [FILE ...] [--data /tmp/mitsuba-data] [--spp 64]
         [--rounds 4] [--ref-spp 1024] [--ref-chunks 4] [--variant auto|llvm_ad_rgb|scalar_rgb]
-        [--strategy power] [--out results/published] [--seed 0]
+        [--strategy power] [--out results/published] [--seed 0] [--rescore]
 
 FILE: Mitsuba `.xml` or pbrt-v3 `.pbrt` files; default the four published Mitsuba scenes
 under `--data` (a checkout of mitsuba-renderer/mitsuba-data, outside git):
@@ -21,12 +21,15 @@ Per file:
 3. The image mean's relative difference (standard error from the spread of jaxmis's rounds
    and the reference's chunks), and the 8x8-block test: |jaxmis - reference| <= 4 sigma per
    block and channel. A block where jaxmis's rounds all agree (zero estimated variance: no
-   sample reached the light, as in a gaussian filter's tail) takes the reference's
-   per-sample variance scaled to jaxmis's sample count instead of 0; the table counts such
-   blocks, and how many of the blocks beyond 4 sigma they are.
+   sample reached a light, as in a gaussian filter's tail beside a bright light) takes the
+   largest variance of rare hits instead of 0: per pixel mu B / N, mu the reference's
+   value, B the largest value of one sample (the brightest emitter's radiance), N jaxmis's
+   samples; the table counts such blocks, and how many of the blocks beyond 4 sigma they
+   are. (Silent blocks are thereby tested only down to about sqrt(B / N) per pixel.)
 
 Writes `<out>/result.json` (configuration, seeds, versions, per-file numbers and the worst
-blocks) and `<out>/table.md`, atomically; prints the table.
+blocks), `<out>/table.md` and `<out>/<file>-jaxmis.npz` (the rounds), atomically; prints the
+table. `--rescore` recomputes the table from the saved rounds and cached references.
 """
 
 from __future__ import annotations
@@ -110,9 +113,10 @@ def blocks(img: np.ndarray, block: int = BLOCK) -> np.ndarray:
         h // block, block, w // block, block, c)
 
 
-def compare(jx: np.ndarray, ref: np.ndarray, jx_samples: int, ref_samples: int) -> dict:
-    """Image mean and block test of jaxmis rounds `jx` `[R, H, W, 3]` against reference
-    chunks `ref` `[C, H, W, 3]`; `*_samples`: samples per pixel in all rounds / chunks."""
+def compare(jx: np.ndarray, ref: np.ndarray, jx_samples: int, sample_bound) -> dict:
+    """Image mean and block test of jaxmis rounds `jx` `[R, H, W, 3]` (`jx_samples` samples
+    per pixel in all) against reference chunks `ref` `[C, H, W, 3]`; `sample_bound` `[3]`:
+    the largest value one sample can take (see `sample_bound`)."""
     jx_mean, ref_mean = jx.mean(0), ref.mean(0)
     jx_var = jx.var(0, ddof=1) / len(jx)  # of each pixel's mean
     ref_var = ref.var(0, ddof=1) / len(ref)
@@ -122,10 +126,12 @@ def compare(jx: np.ndarray, ref: np.ndarray, jx_samples: int, ref_samples: int) 
     bj, br = blocks(jx_mean).mean((1, 3)), blocks(ref_mean).mean((1, 3))
     vj = blocks(jx_var).sum((1, 3)) / BLOCK**4
     vr = blocks(ref_var).sum((1, 3)) / BLOCK**4
-    # zero-variance blocks: every round the same, so jaxmis's own estimate says nothing;
-    # the reference's per-sample variance at jaxmis's sample count stands in
+    # Silent blocks (every round the same: no jaxmis sample reached a light, as in a gaussian
+    # filter's tail beside a bright light) say nothing of jaxmis's variance. A pixel of mean
+    # mu whose samples are 0 or at most B has a per-sample variance of at most mu B.
     silent = vj == 0
-    vj = np.where(silent, vr * ref_samples / jx_samples, vj)
+    rare = ref_mean.clip(0) * np.asarray(sample_bound) / jx_samples
+    vj = np.where(silent, blocks(rare).sum((1, 3)) / BLOCK**4, vj)
     sigma = np.sqrt(vj + vr)
     z = np.where(sigma > 0, np.abs(bj - br) / np.where(sigma > 0, sigma, 1), 0.0)
     z = np.where((sigma == 0) & (bj != br), np.inf, z)
@@ -143,6 +149,13 @@ def compare(jx: np.ndarray, ref: np.ndarray, jx_samples: int, ref_samples: int) 
     }
 
 
+def sample_bound(scene) -> np.ndarray:
+    """Per channel, the largest emitted radiance: the largest value of a sample of these
+    scenes (a camera ray seeing a light; with diffuse BSDFs f cos / pdf <= 1 for a BSDF
+    sample, and an MIS-weighted light sample is at most its BSDF-sampled counterpart)."""
+    return np.max([s.emitter.radiance for s in scene.emitters], axis=0)
+
+
 def study(path: Path, args, mi, cache: Path) -> dict:
     scene, options, notes = load_jaxmis(path)
     technique, matches, kinds = light_technique(scene, "auto")
@@ -156,18 +169,28 @@ def study(path: Path, args, mi, cache: Path) -> dict:
     if ref.shape[1:3] != (s.height, s.width):
         raise SystemExit(f"{path}: film {ref.shape[2]}x{ref.shape[1]} in Mitsuba vs "
                          f"{s.width}x{s.height} in jaxmis")
-    images, rates, stats = [], [], None
-    for r in tqdm(range(args.rounds), desc=f"{path.stem} jaxmis", unit="round"):
-        result = render(scene, RenderConfig(spp=args.spp, seed=args.seed + r, **options),
-                        progress=False)
-        images.append(np.asarray(result.image, np.float64))
-        rates.append(result.stats["samples_per_second"])
-        stats = result.stats
-    out = compare(np.stack(images), ref, args.rounds * args.spp, args.ref_chunks * args.ref_spp)
+    saved = args.out / f"{path.stem}-jaxmis.npz"
+    if args.rescore:
+        with np.load(saved) as data:
+            jx, rates = data["rounds"].astype(np.float64), data["rates"]
+            integrator = (str(data["integrator"][0]), int(data["integrator"][1]))
+    else:
+        images, rates = [], []
+        for r in tqdm(range(args.rounds), desc=f"{path.stem} jaxmis", unit="round"):
+            result = render(scene, RenderConfig(spp=args.spp, seed=args.seed + r, **options),
+                            progress=False)
+            images.append(np.asarray(result.image, np.float64))
+            rates.append(result.stats["samples_per_second"])
+        integrator = (result.stats["integrator"], result.stats.get("max_depth") or 0)
+        jx = np.stack(images)
+        with io.atomic_path(saved) as tmp_file:
+            np.savez_compressed(tmp_file, rounds=jx.astype(np.float32), rates=rates,
+                                integrator=np.array(integrator, dtype=object).astype(str),
+                                seeds=np.arange(args.rounds) + args.seed)
+    out = compare(jx, ref, len(jx) * args.spp, sample_bound(scene))
     out |= {"file": str(path), "sha256": io.file_sha256(path),
             "resolution": [s.width, s.height], "gaussian_stddev": s.gaussian_stddev,
-            "integrator": stats["integrator"],
-            "max_depth": stats.get("max_depth"),
+            "integrator": integrator[0], "max_depth": integrator[1] or None,
             "jaxmis_options": {k: list(v) if isinstance(v, tuple) else v
                                for k, v in options.items()},
             "lights": kinds, "light_technique_matches_mitsuba": matches,
@@ -184,7 +207,7 @@ def study(path: Path, args, mi, cache: Path) -> dict:
 
 def table(results: list[dict], args) -> str:
     rows = ["| file | film | integrator | jaxmis spp | Mitsuba spp | mean diff ± se | "
-            "blocks > 4σ | max z | silent blocks (> 4σ) |", "|---|---|---|---|---|---|---|---|---|"]
+            "blocks > 4σ | max z | silent blocks (> 4σ) |", "|---" * 9 + "|"]
     for r in results:
         m, b = r["mean"], r["blocks"]
         integ = r["integrator"] + (f" {r['max_depth']}" if r["integrator"] == "path" else "")
@@ -209,6 +232,8 @@ def main(argv=None) -> int:
     ap.add_argument("--strategy", default="power")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=Path("results/published"))
+    ap.add_argument("--rescore", action="store_true",
+                    help="no rendering: the saved jaxmis rounds against the cached references")
     args = ap.parse_args(argv)
     if args.rounds < 2 or args.ref_chunks < 2:
         ap.error("--rounds and --ref-chunks must be at least 2 (variances from their spread)")
