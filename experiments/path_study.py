@@ -1,30 +1,41 @@
-"""The path integrator against Mitsuba 3 `path`: power vs optimal per depth and for the image.
+"""The path integrator against Mitsuba 3 `path`: power vs optimal per depth and for the image,
+at equal spp and at equal time.
 
     python experiments/path_study.py [SCENE.xml ...] [--max-depth 4] [--spp 64] [--seeds 4]
-        [--ref-spp 4096] [--ref-chunks 4] [--strategies power,optimal] [--out results/path]
+        [--ref-spp 4096] [--ref-chunks 4] [--strategies power,optimal] [--resolution WxH]
+        [--continuation fresh|bsdf] [--variant llvm_ad_rgb] [--timing-rounds 3]
+        [--out results/path]
 
-Per scene (default: `tests/scenes/box_area_v3.xml`, `tests/scenes/spheres_v05.xml`):
+Per scene (default: `tests/scenes/box_area_v3.xml`, `tests/scenes/spheres_v05.xml`,
+`tests/scenes/veach_v05.xml` (glossy: rough conductors), `tests/scenes/box_materials.xml`
+(rough plastic) and `experiments/scenes/room.xml`), the film resized to `--resolution`
+(both renderers: the file's film width and height are rewritten):
 
-1. References: Mitsuba 3 `path` (scalar_rgb) at `--ref-spp` in `--ref-chunks` seeds, for
-   max_depth D and every smaller depth down to 2, so that depth v's reference (the light
-   gathered at vertex v) is `ref(v + 2) - ref(v + 1)`, and depth 0's `ref(2)` minus the
-   emission seen directly (`ref(1)`).
+1. References: Mitsuba 3 `path` (`--variant`; scalar_rgb where llvm_ad_rgb cannot run) at
+   `--ref-spp` in `--ref-chunks` seeds, for max_depth D and every smaller depth down to 1,
+   so that depth v's reference (the light gathered at vertex v) is `ref(v + 2) - ref(v + 1)`.
 2. jaxmis `path` with each strategy at `--spp`, `--seeds` seeds, techniques bsdf + the
    light technique Mitsuba uses (spherical for sphere lights, else area).
 3. Report (`<out>/<scene>/result.json`, atomically): per strategy the image mean's relative
    difference to Mitsuba (mean over seeds, its standard error from the spread of the seeds
    and the reference chunks), the 8x8 blocks beyond 4 sigma, relMSE of each seed's image
    (mean ± standard error over seeds) and per depth the MSE of the depth's layer against
-   the depth reference (mean ± se over seeds), optimal / power ratios; samples/s of
-   jaxmis (compile excluded) and of Mitsuba `path` at the same spp in the same run.
+   the depth reference (mean ± se over seeds), optimal / power ratios at equal spp; the
+   seconds per sample (the median over `--timing-rounds` rounds that alternate the
+   strategies, compile excluded) and the equal-time ratio (relMSE x seconds per sample:
+   inverse efficiency, optimal / power); samples/s of jaxmis and of Mitsuba `path` at the
+   same spp in the same run.
 
 The block test needs a few seeds (its variance is estimated from their spread: with 2 seeds
-blocks beyond 4 sigma are expected). Small settings check that it runs; the issue's numbers
-need `--spp 256 --seeds 4` (and 256x256 films) on a quiet machine.
+blocks beyond 4 sigma are expected). Small settings check that it runs; the issue's figures
+(the 256x256 benchmark) need, on a quiet machine,
+`python experiments/path_study.py --resolution 256x256 --spp 64 --seeds 4 --ref-spp 2048
+--ref-chunks 4 --strategies power,optimal,optimal-indep,optimal-progressive,optimal-trained`.
 """
 
 import argparse
 import pathlib
+import re
 import sys
 import time
 
@@ -40,6 +51,25 @@ sys.path.insert(0, str(ROOT / "tests"))
 from test_mitsuba_render import block_stats  # noqa: E402
 
 
+def resized(path: pathlib.Path, resolution) -> pathlib.Path:
+    """`path`, or a copy beside it (for its relative includes) whose film is `resolution`."""
+    if resolution is None:
+        return path
+    text = path.read_text(encoding="utf-8")
+    film = re.search(r"<film\b.*?</film>", text, re.S)
+    if film is None:
+        raise ValueError(f"{path}: no <film> to resize")
+    block = film.group(0)
+    for name, value in zip(("width", "height"), resolution):
+        block, n = re.subn(rf'(<integer name="{name}" value=")[^"]*(")', rf"\g<1>{value}\2",
+                           block)
+        if n != 1:
+            raise ValueError(f"{path}: the film's {name} not found")
+    copy = path.with_name(f".{path.stem}_{resolution[0]}x{resolution[1]}.xml")
+    copy.write_text(text[:film.start()] + block + text[film.end():], encoding="utf-8")
+    return copy
+
+
 def mitsuba_chunks(scene, max_depth: int, spp: int, chunks: int) -> np.ndarray:
     integrator = mi.load_dict({"type": "path", "max_depth": max_depth})
     return np.stack([np.array(mi.render(scene, integrator=integrator, spp=spp, seed=1000 + c),
@@ -53,8 +83,13 @@ def mean_se(values) -> dict:
 
 
 def study(path: pathlib.Path, args) -> dict:
-    mi_scene = mi.load_file(str(path))
-    scene = load_scene(path)
+    source = resized(path, args.resolution)
+    try:
+        mi_scene = mi.load_file(str(source))
+        scene = load_scene(source)
+    finally:
+        if source != path:
+            source.unlink()
     lights = [s for s in scene.shapes if s.emitter is not None]
     technique = "spherical" if all(s.sphere is not None for s in lights) else "area"
     refs = {d: mitsuba_chunks(mi_scene, d, args.ref_spp, args.ref_chunks)
@@ -65,16 +100,26 @@ def study(path: pathlib.Path, args) -> dict:
     mitsuba_chunks(mi_scene, args.max_depth, args.spp, 1)
     mitsuba_rate = ref[0].shape[0] * ref[0].shape[1] * args.spp / (time.perf_counter() - start)
     out = {"scene": str(path), "technique": technique, "max_depth": args.max_depth,
+           "resolution": list(ref.shape[2:0:-1]), "mitsuba_variant": mi.variant(),
            "spp": args.spp, "seeds": args.seeds, "ref_spp": args.ref_spp * args.ref_chunks,
            "mitsuba_samples_per_second": mitsuba_rate, "strategies": {}}
     ref_mean = ref.mean(0)
+
+    def config(strategy, **fields):
+        return RenderConfig(strategy=strategy, techniques=("bsdf", technique), spp=args.spp,
+                            integrator="path", max_depth=args.max_depth,
+                            continuation=args.continuation, **fields)
+
+    seconds = {strategy: [] for strategy in args.strategies}
+    for _ in range(args.timing_rounds):  # alternating, so that load changes hit all alike
+        for strategy in args.strategies:
+            st = render(scene, config(strategy), progress=False).stats
+            seconds[strategy].append(st["wall_seconds"] / (st["spp"] * ref[0].shape[0]
+                                                           * ref[0].shape[1]))
     for strategy in args.strategies:
         images, depth_mse, rates = [], [], []
         for seed in range(args.seeds):
-            r = render(scene, RenderConfig(strategy=strategy, techniques=("bsdf", technique),
-                                           spp=args.spp, seed=seed, integrator="path",
-                                           max_depth=args.max_depth, layers=True),
-                       progress=False)
+            r = render(scene, config(strategy, seed=seed, layers=True), progress=False)
             images.append(np.asarray(r.image, np.float64))
             depth_mse.append([float(np.mean((r.layers[f"depth{v}"] - depth_refs[v]) ** 2))
                               for v in range(len(depth_refs))])
@@ -93,13 +138,23 @@ def study(path: pathlib.Path, args) -> dict:
             "blocks_beyond_4_sigma": int(np.sum(np.abs(z) > 4)), "blocks": int(z.size),
             "max_block_z": float(np.nanmax(np.abs(z))), "relmse": mean_se(relmse),
             "depth_mse": [mean_se(depth_mse[:, v]) for v in range(depth_mse.shape[1])],
-            "samples_per_second": mean_se(rates)}
-    if {"power", "optimal"} <= set(args.strategies):
-        p, o = out["strategies"]["power"], out["strategies"]["optimal"]
-        out["optimal_over_power"] = {
-            "relmse": o["relmse"]["mean"] / p["relmse"]["mean"],
-            "depth_mse": [od["mean"] / pd["mean"] if pd["mean"] else None
-                          for od, pd in zip(o["depth_mse"], p["depth_mse"])]}
+            "samples_per_second": mean_se(rates),
+            "seconds_per_sample": float(np.median(seconds[strategy])) if seconds[strategy]
+            else None}
+        entry = out["strategies"][strategy]
+        if entry["seconds_per_sample"] is not None:  # relMSE at equal time, up to a constant
+            entry["inverse_efficiency"] = entry["relmse"]["mean"] * entry["seconds_per_sample"]
+    if "power" in args.strategies:
+        p = out["strategies"]["power"]
+        out["over_power"] = {}
+        for strategy in args.strategies:
+            o = out["strategies"][strategy]
+            out["over_power"][strategy] = {
+                "relmse_equal_spp": o["relmse"]["mean"] / p["relmse"]["mean"],
+                "relmse_equal_time": (o["inverse_efficiency"] / p["inverse_efficiency"]
+                                      if "inverse_efficiency" in o else None),
+                "depth_mse_equal_spp": [od["mean"] / pd["mean"] if pd["mean"] else None
+                                        for od, pd in zip(o["depth_mse"], p["depth_mse"])]}
     return out
 
 
@@ -107,7 +162,17 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("scenes", nargs="*", type=pathlib.Path,
                         default=[ROOT / "tests/scenes/box_area_v3.xml",
-                                 ROOT / "tests/scenes/spheres_v05.xml"])
+                                 ROOT / "tests/scenes/spheres_v05.xml",
+                                 ROOT / "tests/scenes/veach_v05.xml",
+                                 ROOT / "tests/scenes/box_materials.xml",
+                                 ROOT / "experiments/scenes/room.xml"])
+    parser.add_argument("--resolution", type=lambda s: tuple(map(int, s.split("x"))),
+                        help="WxH: both renderers' film (default: the file's)")
+    parser.add_argument("--continuation", choices=("fresh", "bsdf"))
+    parser.add_argument("--variant", default="llvm_ad_rgb",
+                        help="Mitsuba's variant (default llvm_ad_rgb; scalar_rgb where it "
+                        "cannot run)")
+    parser.add_argument("--timing-rounds", type=int, default=3)
     parser.add_argument("--max-depth", type=int, default=4)
     parser.add_argument("--spp", type=int, default=64)
     parser.add_argument("--seeds", type=int, default=4)
@@ -119,9 +184,15 @@ def main() -> None:
     args = parser.parse_args()
     if args.max_depth < 2 or args.seeds < 2:
         parser.error("--max-depth must be >= 2 and --seeds >= 2")
-    mi.set_variant("scalar_rgb")
+    try:
+        mi.set_variant(args.variant)
+        mi.render(mi.load_dict(mi.cornell_box()), spp=1)
+    except Exception as error:  # noqa: BLE001 (no libLLVM: any error of the backend)
+        print(f"Mitsuba variant {args.variant} cannot run ({error}); using scalar_rgb")
+        mi.set_variant("scalar_rgb")
     for path in args.scenes:
-        result = study(path, args) | {"run": io.run_metadata(seed=0, config=vars(args))}
+        config = {k: [str(p) for p in v] if k == "scenes" else v for k, v in vars(args).items()}
+        result = study(path, args) | {"run": io.run_metadata(seed=0, config=config)}
         target = args.out / path.stem / "result.json"
         io.write_json(target, result)
         print(target)

@@ -15,8 +15,8 @@
   two comparisons to 1 % family-wise) and within 0.3 %, and every 8x8 block within K = 4
   sigma, sigma from the per-pixel variance across batches of both renderers, as
   `test_mitsuba_render.py` compares with Mitsuba's `direct`. At 4 x 64 spp sigma is 0.2 %
-  of the mean (measured differences -0.07 % power, -0.08 % optimal; largest block 3.0
-  sigma).
+  of the mean (measured differences with continuation 'fresh' -0.07 % power, -0.08 %
+  optimal, largest block 3.0 sigma; the test runs the default, 'bsdf').
 """
 
 import dataclasses

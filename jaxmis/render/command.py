@@ -186,7 +186,7 @@ def add_render_parser(subparsers) -> None:
     p.add_argument("--continuation", choices=CONFIG_CHECKS["continuation"].inner.values,
                    help="path: continue along a fresh BSDF sample ('fresh') or the BSDF "
                    "technique's sample ('bsdf', one ray less per bounce); default "
-                   f"{DEFAULT_CONTINUATION}")
+                   f"{DEFAULT_CONTINUATION} (fresh without technique bsdf)")
     p.add_argument("--layers", action="store_true",
                    help="also write per-pixel alpha, weights, variance estimates and "
                    "non-finite sample counts")

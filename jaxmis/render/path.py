@@ -23,16 +23,18 @@ Why this is unbiased. Given the path prefix up to $x_v$ (drawn by the camera and
 sampling), the depth-$v$ estimate of every strategy is the `direct` estimate of the integral
 at $x_v$ times $\tau_v$ (a constant given the prefix); for a heuristic or any fixed α its
 conditional expectation is that integral times $\tau_v$, and the expectation over prefixes
-is the depth's share of the image. The optimal strategies estimate α from the same samples,
-with the O(1/N) bias they have for `direct` (consistent; `optimal-indep` and the trained ones
-avoid it as there).
+is the depth's share of the image. `optimal` and `optimal-indep` solve α from the
+depth's own samples (Â and b̂ from the same passes, or from alternate ones: both divide by
+a noisy Â) and carry the O(1/N) bias they have for `direct` (consistent);
+`optimal-progressive` and `optimal-trained` weigh each pass with an α solved from earlier
+passes only, unbiased as there.
 
 The continuation does not change that, for any strategy. With either, the vertex $x_{v+1}$
 is drawn from $x_v$ by BSDF sampling and its technique samples are fresh given it, so the
 samples of one depth (over all passes) have the same joint distribution with 'fresh' and
 'bsdf'. Every depth's estimate, α included, is a function of that depth's samples alone (its
-own state), so its expectation is the same with both: unbiased for heuristics, fixed α and
-`optimal-indep`/progressive/trained, the direct estimator's O(1/N) bias for `optimal`. What
+own state), so its expectation is the same with both: unbiased for heuristics, fixed α,
+progressive and trained, the same O(1/N) bias for `optimal` and `optimal-indep`. What
 'bsdf' changes is the correlation *between* depths (depth $v$'s BSDF sample is the direction
 to $x_{v+1}$), hence the image's variance, not any depth's mean: the closed-form furnace
 and Mitsuba's `path` agree with both (`experiments/path_continuation.py`). An α solved from
@@ -88,7 +90,9 @@ from .vec import Vec3
 INTEGRATORS = ("direct", "path")
 #: how a path goes on from a vertex: a fresh BSDF sample, or the BSDF technique's sample
 CONTINUATIONS = ("fresh", "bsdf")
-DEFAULT_CONTINUATION = "fresh"
+#: the BSDF technique's sample: the same means and, measured, the same variance as 'fresh'
+#: (docs/path.md), with one BSDF sample and one ray less per bounce
+DEFAULT_CONTINUATION = "bsdf"
 DEFAULT_RR_DEPTH = 5  # Mitsuba 3's
 #: Depths with a strategy state of their own (one per-pixel system each for the optimal
 #: strategies); deeper vertices are combined by the balance heuristic into one image.
@@ -354,7 +358,9 @@ def render_path(scene, config, *, progress: bool = True, max_depth: int, rr_dept
     vertices = vertex_count(max_depth)
     states = DEPTH_STATES if vertices is None else min(vertices, DEPTH_STATES)
     strategies = depth_strategies(strategy, states, config.optimal_depth)
-    continuation = config.continuation or DEFAULT_CONTINUATION
+    # the default continues along the BSDF technique's sample where there is one
+    continuation = config.continuation or (DEFAULT_CONTINUATION if BSDF in tech.names
+                                           else "fresh")
     reuse = tech.names.index(BSDF) if continuation == "bsdf" else None
     num_pixels = cam.num_pixels
     _check_memory(num_pixels, strategies[0] if strategies else strategy, counts,

@@ -156,7 +156,8 @@ class RenderConfig:
     # `optimal_depth` K, the depths (vertices) 0..K-1 combined by the strategy and the
     # deeper ones by the balance heuristic (None: every depth by the strategy; strategies
     # that weigh by alpha only), and `continuation`, how a path goes on: 'fresh' (a new
-    # BSDF sample) or 'bsdf' (the BSDF technique's sample; None: `path.DEFAULT_CONTINUATION`).
+    # BSDF sample) or 'bsdf' (the BSDF technique's sample; None: `path.DEFAULT_CONTINUATION`,
+    # 'bsdf', where the techniques include bsdf, else 'fresh').
     integrator: str | None = None
     max_depth: int | None = None
     rr_depth: int | None = None
