@@ -6,11 +6,15 @@ Scenes: the teaser hall (`experiments/teaser_scene.py`, 20 lights) and variants 
 lights replaced by 32 and 64 (`--lights`) ceiling lights of the same size on a grid of the
 four bays and the front hall, radiances spread over 3.5 orders of magnitude as in the hall.
 Techniques `area@uniform,area@power` (the teaser's pair without the training passes),
-strategies power and optimal, both intersection paths (`--paths`). Per scene, path and
+strategies power and optimal, both intersection paths (`--paths`; beyond
+`TRUE_DENSITIES_MAX_LIGHTS` the Embree path only, where Embree enumerates each ray's
+crossed lights: `prepare.CROSSINGS_MAX_HITS`). Per scene, path and
 round, the four methods (power/optimal x split/true) render `--spp` passes in an order that
 reverses every round (round 0 compiles and is discarded); the table gives split's median
 ms/pass and the median over rounds of the paired ratio true / split, with its range, and
 the 1-minute load average before and after.
+
+`--rounds 0` only compiles (JAX's persistent cache keeps the kernels for a timed run).
 
 Writes `results/bench/true_lights.{json,md}` (atomically).
 Usage: python benchmarks/bench_true_lights.py [--lights 20 32 64] [--rounds 4]
@@ -80,6 +84,8 @@ def bench(scene, path: str, rounds: int, spp: int, bar) -> dict:
             if r:
                 times[method].append(stats["wall_seconds"] / stats["spp"])
             bar.update(1)
+    if not rounds:
+        return None
     t = {m: np.asarray(v) for m, v in times.items()}
     ratios = {"power": t["power-true"] / t["power"], "optimal": t["optimal-true"] / t["optimal"]}
     return {"seconds_per_pass": times, "paired_ratios": {k: v.tolist() for k, v in ratios.items()},
@@ -119,24 +125,26 @@ def main():
                         choices=["kernel", "embree"])
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "bench")
     args = parser.parse_args()
-    too_many = [n for n in args.lights if n > TRUE_DENSITIES_MAX_LIGHTS]
-    if too_many:
-        raise SystemExit(f"--lights {too_many}: true densities take at most "
-                         f"{TRUE_DENSITIES_MAX_LIGHTS} lights")
     width, height = (int(v) for v in args.resolution.split("x"))
     record = {"run": run_metadata(seed=0, config=vars(args) | {"out": str(args.out)}),
               "scenes": []}
-    total = len(args.lights) * len(args.paths) * (args.rounds + 1) * len(METHODS)
-    with tqdm(total=total, unit="render") as bar:
+    runs = [(n, path) for n in args.lights for path in args.paths
+            if path == "embree" or n <= TRUE_DENSITIES_MAX_LIGHTS]
+    with tqdm(total=len(runs) * (args.rounds + 1) * len(METHODS), unit="render") as bar:
         for n in args.lights:
             scene = hall(n, width, height)
-            for path in args.paths:
+            for path in (path for m, path in runs if m == n):
                 bar.set_description(f"{n} lights, {path}")
                 before = os.getloadavg()[0]
                 result = bench(scene, path, args.rounds, args.spp, bar)
+                if result is None:
+                    continue
                 record["scenes"].append(result | {"lights": n,
                                                   "load": (before, os.getloadavg()[0])})
                 write_json(args.out / "true_lights.json", record)
+    if not args.rounds:
+        print("--rounds 0: compiled (and in the persistent cache); no timings")
+        return
     write_text(args.out / "true_lights.md", table(record))
     print(table(record))
 

@@ -168,7 +168,8 @@ def add_render_parser(subparsers) -> None:
                    help="technique densities where a ray meets no light or another light "
                    "first: 'split' (first-hit; at zero integrand only the drawing technique's) "
                    "or 'true' (over the sphere of directions, every light a ray crosses; "
-                   f"at most {TRUE_DENSITIES_MAX_LIGHTS} lights) or 'auto' (true up to "
+                   f"beyond {TRUE_DENSITIES_MAX_LIGHTS} lights direct on the Embree path "
+                   "only, which enumerates each ray's crossings) or 'auto' (true up to "
                    f"{TRUE_DENSITIES_MAX_LIGHTS} lights, else split); default auto")
     p.add_argument("--integrator", choices=CONFIG_CHECKS["integrator"].inner.values,
                    help="'direct' (direct illumination) or 'path' (MIS at every path vertex); "

@@ -49,11 +49,13 @@ DENSITIES = ("split", "true")
 #: `RenderConfig.densities` also takes 'auto': 'true' where the scene has at most
 #: `TRUE_DENSITIES_MAX_LIGHTS` lights, else 'split' (see docs/densities.md)
 DENSITY_OPTIONS = ("auto",) + DENSITIES
-#: densities 'true' sums every light's crossings at every sample: at most this many lights
+#: densities 'true' sums every light's crossings at every sample up to this many lights
 #: (one per rectangle, triangle of a mesh emitter or sphere), where that costs at most ~1.25x
 #: split's time per pass (`benchmarks/bench_true_lights.py`: 0.99-1.25x at 20 lights,
-#: 1.01-1.43x at 32, 1.54-2.02x at 64, both paths, shared machine). Not tied to
-#: `prepare.EMITTERS_FIRST_MAX_ROWS` (the Embree path's BSDF-ray emitter test, its own cost)
+#: 1.01-1.43x at 32, 1.54-2.02x at 64, both paths, shared machine); beyond, Embree
+#: enumerates the lights each ray crosses (`prepare.CROSSINGS_MAX_HITS`; `auto` takes split
+#: there). Not tied to `prepare.EMITTERS_FIRST_MAX_ROWS` (the Embree path's BSDF-ray emitter
+#: test, its own cost)
 TRUE_DENSITIES_MAX_LIGHTS = 20
 #: light selection 'all' refuses to make more technique slots than this (the per-pixel
 #: systems of the optimal strategies grow with the square of the slots, their solves cubed)

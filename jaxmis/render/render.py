@@ -111,7 +111,8 @@ class RenderConfig:
     drawing technique's (`weights.isolate_zero_samples`); 'true': every technique's density
     over the sphere of directions (a light technique's summed over every light its ray
     crosses) and a light sample's integrand the radiance of the first hit along it (light
-    samples trace closest hits; at most `integrator.TRUE_DENSITIES_MAX_LIGHTS` lights);
+    samples trace closest hits; beyond `integrator.TRUE_DENSITIES_MAX_LIGHTS` lights only
+    `direct` on the Embree path, where Embree enumerates the lights each ray crosses);
     'auto': 'true' where the scene has at most that many lights, else 'split' (the
     sidecar's `densities` says which). Both are unbiased for every strategy; the default
     is 'auto' (see docs/densities.md for the measurements and why).
