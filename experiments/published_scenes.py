@@ -150,9 +150,11 @@ def compare(jx: np.ndarray, ref: np.ndarray, jx_samples: int, sample_bound) -> d
 
 
 def sample_bound(scene) -> np.ndarray:
-    """Per channel, the largest emitted radiance: the largest value of a sample of these
-    scenes (a camera ray seeing a light; with diffuse BSDFs f cos / pdf <= 1 for a BSDF
-    sample, and an MIS-weighted light sample is at most its BSDF-sampled counterpart)."""
+    """Per channel, the largest emitted radiance: the largest value of one direct-light
+    sample of these scenes (a camera ray seeing a light; with diffuse BSDFs f cos / pdf <= 1
+    for a BSDF sample, and a power-heuristic light sample is at most half its BSDF-sampled
+    counterpart). A path's sample sums one such term per vertex: there it is a scale, not a
+    bound."""
     return np.max([s.emitter.radiance for s in scene.emitters], axis=0)
 
 
