@@ -16,6 +16,12 @@ For each scene (built-in, or a file of `tests/scenes`):
    Mitsuba 3 `direct` (power heuristic, one emitter + one BSDF sample) at the spp that fits that
    time (measured on the warm Mitsuba, then timed), when Mitsuba is installed.
 
+The renders are tasks of a `jaxmis.sweep.Sweep` (docs/cluster.md): `--workers N` renders on a
+local cluster of N processes, `--cluster ADDRESS` on a running Dask scheduler. The power renders
+that set the time budget and the equal-time renders run alone on their machine (Mitsuba's, in
+this process, after them); a rerun skips every render whose result exists, so a killed study
+resumes where it stopped.
+
 Methods: per technique set, `power`, `balance`, `optimal` (the paper's direct estimator),
 `progressive`, `trained`, `fan` (batches of 4 iterations, lambda = 1: the supplement's n = 4
 per technique per batch) and `fan-N2` (two batches, lambda = 1: the supplement's N = 2), and
@@ -24,22 +30,23 @@ each technique alone (`single`). The decomposition variants run `DECOMPOSITION_M
 Files under `--out` (default `results/paper`), each with a JSON sidecar holding its
 configuration and seed: `<scene>/<variant>/reference/chunk<k>.npy`,
 `<scene>/<variant>/<budget>/<techniques>/<method>/seed<k>.exr` (layers, e.g. alpha, in the
-seed-0 files), `<scene>/full/equal-time/mitsuba/seed<k>.npy`, `<scene>/study.json`.
+seed-0 files), `<scene>/full/equal-time/mitsuba/seed<k>.npy`, `<scene>/study.json`,
+`sweep.json` (every render's outcome and where it ran).
 
 Usage: python experiments/paper_study.py [--scenes boards room tilted veach ...] [--spp 64]
        [--seeds 4] [--resolution 128x96] [--ref-spp 4096] [--mitsuba auto|off] [--out DIR]
+       [--workers N] [--cluster ADDRESS]
 """
 
 import argparse
-import dataclasses
-import warnings
+import sys
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 from validate_mitsuba import MitsubaDirect, pick_variant
 
 from jaxmis import io as jio
+from jaxmis import sweep
 from jaxmis.estimators import (
     Balance,
     Fan,
@@ -49,10 +56,8 @@ from jaxmis.estimators import (
     Power,
     Single,
 )
-from jaxmis.mitsuba import load_scene
-from jaxmis.render.builtin import BUILTIN_SCENES, builtin_scene
-from jaxmis.render.output import write_render
-from jaxmis.render.render import RenderConfig, render
+from jaxmis.render.builtin import BUILTIN_SCENES
+from jaxmis.sweep import Sweep, Task
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENE_FILES = ROOT / "tests" / "scenes"
@@ -66,15 +71,9 @@ POLYGON_SETS = ("spherical,parallel", "area,spherical", "bsdf,spherical,parallel
 SPHERE_SETS = ("bsdf,spherical", "bsdf,area,spherical")
 
 
-def load(name: str, width: int, height: int):
-    """A built-in scene by name or a `tests/scenes` file by stem, at `width` x `height`."""
-    if name in BUILTIN_SCENES:
-        return builtin_scene(name, width=width, height=height)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        scene = load_scene(SCENE_FILES / f"{name}.xml")
-    return dataclasses.replace(scene, sensor=dataclasses.replace(scene.sensor, width=width,
-                                                                  height=height))
+def scene_source(name: str) -> str:
+    """A built-in scene's name, or the `tests/scenes` file of that stem."""
+    return name if name in BUILTIN_SCENES else str(SCENE_FILES / f"{name}.xml")
 
 
 def technique_sets(scene) -> tuple[str, ...]:
@@ -103,49 +102,38 @@ def reference_techniques(scene) -> tuple[str, ...]:
 
 
 class Study:
+    """The study's renders as sweep tasks, by scene."""
+
     def __init__(self, args):
-        self.args, self.out = args, args.out
+        self.args = args
         self.settings = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
+        self.resolution = tuple(int(v) for v in args.resolution.split("x"))
 
-    def run(self, scene, variant: str, budget: dict, strategy, techniques, seed: int,
-            path: Path, layers=False) -> dict:
-        config = RenderConfig(strategy=strategy, techniques=techniques, seed=seed,
-                              layers=layers, **VARIANTS[variant], **budget)
-        result = render(scene, config, progress=False)
-        meta = jio.run_metadata(seed=seed, config=self.settings | {
-            "scene": scene.name, "variant": variant, **budget})
-        write_render(result, path, {"run": meta})
-        return result.stats
+    def task(self, name, variant: str, budget: dict, strategy, techniques, seed: int,
+             path: str, layers=False, exclusive=False) -> Task:
+        config = {"strategy": strategy, "techniques": techniques, "seed": seed,
+                  "layers": layers, **VARIANTS[variant], **budget}
+        return Task(path, scene_source(name), config, self.resolution, exclusive=exclusive)
 
-    def reference(self, scene, name: str, variant: str, bar) -> None:
-        folder = self.out / name / variant / "reference"
+    def references(self, name: str, variant: str, techniques) -> list[Task]:
         spp = -(-self.args.ref_spp // REFERENCE_CHUNKS)
-        for k in range(REFERENCE_CHUNKS):
-            self.run(scene, variant, {"spp": spp}, Power(), reference_techniques(scene),
-                     10_000 + k, folder / f"chunk{k}.npy")
-            bar.update(1)
+        return [self.task(name, variant, {"spp": spp}, Power(), techniques, 10_000 + k,
+                          f"{name}/{variant}/reference/chunk{k}.npy")
+                for k in range(REFERENCE_CHUNKS)]
 
-    def equal_spp(self, scene, name: str, variant: str, sets, only, bar) -> dict:
-        walls = {}
+    def renders(self, name: str, variant: str, budget_name: str, budget: dict, sets, only,
+                timed=None) -> list[Task]:
+        """Every method of `sets` x seeds; `timed`: the (techniques, method) whose renders run
+        alone (the budget's), or every render (None with an equal-time budget)."""
+        out = []
         for techniques in sets:
             for method, (strategy, names) in methods(techniques, self.args.spp, only).items():
-                folder = self.out / name / variant / "equal-spp" / techniques / method
-                for seed in range(self.args.seeds):
-                    stats = self.run(scene, variant, {"spp": self.args.spp}, strategy, names,
-                                     seed, folder / f"seed{seed}.exr", layers=seed == 0)
-                    walls.setdefault((techniques, method), []).append(stats["wall_seconds"])
-                    bar.update(1)
-        return walls
-
-    def equal_time(self, scene, name: str, sets, seconds: float, bar) -> None:
-        for techniques in sets:
-            for method, (strategy, names) in methods(techniques, self.args.spp,
-                                                     self.args.methods).items():
-                folder = self.out / name / "full" / "equal-time" / techniques / method
-                for seed in range(self.args.seeds):
-                    self.run(scene, "full", {"time_budget": seconds}, strategy, names, seed,
-                             folder / f"seed{seed}.exr", layers=seed == 0)
-                    bar.update(1)
+                alone = "time_budget" in budget or (techniques, method) == timed
+                out += [self.task(name, variant, budget, strategy, names, seed,
+                                  f"{name}/{variant}/{budget_name}/{techniques}/{method}/"
+                                  f"seed{seed}.exr", layers=seed == 0, exclusive=alone)
+                        for seed in range(self.args.seeds)]
+        return out
 
 
 class Mitsuba(MitsubaDirect):
@@ -185,10 +173,10 @@ def main():
     parser.add_argument("--methods", nargs="+", default=None,
                         help="methods to run (default all; 'single' = each technique alone)")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "paper")
+    sweep.add_arguments(parser)
     args = parser.parse_args()
     if args.methods is not None and "power" not in args.methods:
         parser.error("--methods must include 'power' (the equal-time budget is its time)")
-    width, height = (int(v) for v in args.resolution.split("x"))
     mitsuba = None
     if args.mitsuba != "off":
         try:
@@ -196,35 +184,61 @@ def main():
         except ImportError:
             print("mitsuba is not installed: no Mitsuba renders")
     study = Study(args)
+    decomposition_only = set(DECOMPOSITION_METHODS) & set(args.methods or DECOMPOSITION_METHODS)
+    equal_spp = {"spp": args.spp}
+    plans, first = {}, []
     for name in args.scenes:
-        scene = load(name, width, height)
+        scene, _ = sweep.load_task_scene(Task("", scene_source(name), {}, study.resolution))
         sets = technique_sets(scene)
         variants = list(VARIANTS) if name in DECOMPOSED else ["full"]
-        decomposed = [m for s in DECOMPOSITION_SETS for m in methods(
-            s, args.spp, set(DECOMPOSITION_METHODS) & set(args.methods or DECOMPOSITION_METHODS))]
-        steps = (len(variants) * REFERENCE_CHUNKS
-                 + args.seeds * sum(len(methods(s, args.spp, args.methods)) for s in sets) * 2
-                 + args.seeds * (len(variants) - 1) * len(decomposed))
-        record = {"scene": name, "technique_sets": sets, "variants": variants,
-                  "settings": study.settings}
-        with tqdm(total=steps, desc=name, unit="render") as bar:
-            for variant in variants:
-                study.reference(scene, name, variant, bar)
-            walls = study.equal_spp(scene, name, "full", sets, args.methods, bar)
-            for variant in variants[1:]:
-                study.equal_spp(scene, name, variant, DECOMPOSITION_SETS, set(
-                    DECOMPOSITION_METHODS) & set(args.methods or DECOMPOSITION_METHODS), bar)
-            seconds = float(np.mean(walls[(sets[0], "power")]))
-            record["time_budget"] = {"seconds": seconds, "of": f"power {sets[0]}",
-                                     "at_spp": args.spp}
-            study.equal_time(scene, name, sets, seconds, bar)
+        plans[name] = {"scene": scene, "sets": sets, "variants": variants}
+        for variant in variants:
+            first += study.references(name, variant, reference_techniques(scene))
+        first += study.renders(name, "full", "equal-spp", equal_spp, sets, args.methods,
+                               timed=(sets[0], "power"))
+        for variant in variants[1:]:
+            first += study.renders(name, variant, "equal-spp", equal_spp, DECOMPOSITION_SETS,
+                                   decomposition_only)
+    failed = False
+    with Sweep(args.out, workers=args.workers, cluster=args.cluster) as engine:
+        done = engine.run(first)
+        timed = []
+        for name, plan in plans.items():
+            sets = plan["sets"]
+            walls = {}
+            for task in first:
+                parts = Path(task.path).parts
+                if parts[0] == name and parts[1:3] == ("full", "equal-spp"):
+                    result = done[task.path]
+                    walls.setdefault((parts[3], parts[4]), []).append(
+                        result.stats["wall_seconds"] if result.status != "failed" else None)
+            baseline = walls[(sets[0], "power")]
+            if None in baseline:
+                print(f"{name}: no equal-time renders (a power render of the budget failed)",
+                      file=sys.stderr)
+                failed = True
+                continue
+            plan["seconds"] = float(np.mean(baseline))
+            plan["walls"] = walls
+            timed += study.renders(name, "full", "equal-time", {"time_budget": plan["seconds"]},
+                                   sets, args.methods)
+        failed |= any(r.status == "failed" for r in done.values())
+        failed |= any(r.status == "failed" for r in engine.run(timed).values())
+    for name, plan in plans.items():
+        if "seconds" not in plan:
+            continue
+        record = {"scene": name, "technique_sets": plan["sets"], "variants": plan["variants"],
+                  "settings": study.settings,
+                  "time_budget": {"seconds": plan["seconds"], "of": f"power {plan['sets'][0]}",
+                                  "at_spp": args.spp}}
         if mitsuba is not None:
             record["mitsuba"] = mitsuba.equal_time(
-                scene, seconds, args.seeds, args.out / name / "full" / "equal-time" / "mitsuba",
-                study.settings)
-        record["walls_equal_spp"] = {f"{t}/{m}": w for (t, m), w in walls.items()}
+                plan["scene"], plan["seconds"], args.seeds,
+                args.out / name / "full" / "equal-time" / "mitsuba", study.settings)
+        record["walls_equal_spp"] = {f"{t}/{m}": w for (t, m), w in plan["walls"].items()}
         jio.write_json(args.out / name / "study.json", record)
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -1,9 +1,10 @@
 """Tables and an HTML page from the raw results of `render_study.py` (reads results only).
 
 Writes `results/render/report.md` (MSE and relMSE against each scene's reference, at equal
-samples and equal time, with the speed-up over the power heuristic) and
-`results/render/index.html` (each method's image and its relative-error map beside the
-reference).
+samples and equal time, with the speed-up over the power heuristic), one flip-book per scene
+and budget (`results/render/<scene>-<budget>.html`, as `paper_report.py`'s: flip methods with
+1-9, error maps and alpha/weight layers with `e`, exposure, synchronized zoom, crops;
+`flipbook.py`) and `results/render/index.html`, which links them.
 
 Usage: python experiments/render_report.py [--results results/render]
 """
@@ -13,15 +14,12 @@ import html
 import json
 from pathlib import Path
 
-import imageio.v3 as iio
-import matplotlib
+import numpy as np
+from flipbook import write_flipbook
+from paper_report import technique_layers
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from jaxmis import io  # noqa: E402
-from jaxmis.render.output import read_exr, tonemap_srgb  # noqa: E402
+from jaxmis import io
+from jaxmis.render.output import read_exr
 
 BUDGETS = ("equal-spp", "equal-time")
 RELMSE_EPS = 1e-2  # relMSE = mean((x - ref)^2 / (ref^2 + eps))
@@ -34,37 +32,44 @@ def errors(image: np.ndarray, reference: np.ndarray) -> dict:
             "mean_difference": float(image.mean() - reference.mean())}
 
 
-def _png(path: Path, pixels: np.ndarray) -> str:
-    with io.atomic_path(path) as tmp:
-        iio.imwrite(tmp, pixels, extension=".png")
-    return path.name
-
-
-def _error_png(path: Path, image, reference) -> str:
-    rel = np.mean(np.abs(image - reference), -1) / (np.mean(reference, -1) + 1e-2)
-    rgba = plt.get_cmap("inferno")(np.clip(rel, 0, 1))
-    return _png(path, np.round(rgba[..., :3] * 255).astype(np.uint8))
-
-
-def scene_rows(folder: Path, images: Path) -> tuple[list[dict], str]:
+def scene_rows(folder: Path) -> tuple[list[dict], dict]:
+    """The scene's rows (one per budget and method) and `{budget: flip-book views}`."""
     reference = read_exr(folder / "reference.exr")["RGB"]
-    ref_stats = json.loads((folder / "reference.exr.json").read_text())
-    rows = []
+    rows, views = [], {}
     for budget in BUDGETS:
         for path in sorted((folder / budget).glob("*.exr")):
             stats = json.loads(path.with_name(path.name + ".json").read_text())
-            image = read_exr(path)["RGB"]
-            tag = f"{folder.name}-{budget}-{path.stem}"
-            rows.append({"scene": folder.name, "budget": budget, "method": path.stem,
-                         "strategy": stats["strategy"], "techniques": stats["techniques"],
-                         "light_selection": stats["light_selection"], "spp": stats["spp"],
-                         "seconds": stats["wall_seconds"],
-                         "nonfinite": stats["nonfinite_samples"],
-                         **errors(image, reference),
-                         "png": _png(images / f"{tag}.png", tonemap_srgb(image)),
-                         "err_png": _error_png(images / f"{tag}-err.png", image, reference)})
-    ref_png = _png(images / f"{folder.name}-reference.png", tonemap_srgb(reference))
-    return rows, ref_png + f"|{ref_stats['spp']}"
+            channels = read_exr(path)
+            image = channels["RGB"]
+            row = {"scene": folder.name, "budget": budget, "method": path.stem,
+                   "strategy": stats["strategy"], "techniques": stats["techniques"],
+                   "light_selection": stats["light_selection"], "spp": stats["spp"],
+                   "seconds": stats["wall_seconds"], "nonfinite": stats["nonfinite_samples"],
+                   **errors(image, reference)}
+            rows.append(row)
+            views.setdefault(budget, []).append((row["relmse"], path.stem, {
+                "image": image, "layers": technique_layers(channels),
+                "caption": f"{budget}: {','.join(row['techniques'])}, {row['spp']} spp, "
+                           f"relMSE {row['relmse']:.3g}"}))
+    return rows, {"reference": reference, "spp": json.loads(
+        (folder / "reference.exr.json").read_text())["spp"], "views": views}
+
+
+def flipbooks(results: Path, scene: str, data: dict) -> list[Path]:
+    """One flip-book per budget: the methods from the lowest relMSE up."""
+    reference = data["reference"]
+    h, w = reference.shape[:2]
+    c = max(8, min(h, w) // 4)
+    crops = [(w // 2 - c // 2, h // 2 - c // 2, c, c), (w // 8, h // 8, c, c)]
+    pages = []
+    for budget, views in data["views"].items():
+        path = results / f"{scene}-{budget}.html"
+        write_flipbook(path, f"{scene}: {budget}", reference,
+                       {name: view for _, name, view in sorted(views, key=lambda v: v[0])},
+                       crops=crops, notes_html=f"<p>{html.escape(scene)} at {budget}, "
+                       f"against the reference ({data['spp']} spp).</p>")
+        pages.append(path)
+    return pages
 
 
 def markdown(rows: list[dict]) -> str:
@@ -89,39 +94,27 @@ def markdown(rows: list[dict]) -> str:
     return "\n".join(out)
 
 
-def page(rows: list[dict], references: dict) -> str:
-    parts = ["<!doctype html><meta charset=utf-8><title>jaxmis render study</title>",
-             "<style>body{font-family:sans-serif} figure{display:inline-block;margin:4px;"
-             "text-align:center;font-size:12px} img{width:192px;image-rendering:pixelated}"
-             "</style><h1>jaxmis render study</h1>"
-             "<p>Each method: the image, then |x − ref| / (ref + 0.01) (black 0, yellow ≥ 1).</p>"]
-    for scene, ref in references.items():
-        png, spp = ref.split("|")
-        for budget in BUDGETS:
-            sel = [r for r in rows if r["scene"] == scene and r["budget"] == budget]
-            parts.append(f"<h2>{html.escape(scene)} — {budget}</h2>")
-            parts.append(f"<figure><img src='images/{png}'><figcaption>reference "
-                         f"({spp} spp)</figcaption></figure>")
-            for r in sorted(sel, key=lambda r: r["relmse"]):
-                cap = html.escape(f"{r['method']}: relMSE {r['relmse']:.3g}, {r['spp']} spp")
-                parts.append(f"<figure><img src='images/{r['png']}'><img "
-                             f"src='images/{r['err_png']}'><figcaption>{cap}</figcaption>"
-                             "</figure>")
-    return "\n".join(parts)
+def index(pages: list[Path]) -> str:
+    links = "".join(f"<li><a href='{html.escape(p.name)}'>{html.escape(p.stem)}</a></li>"
+                    for p in pages)
+    return ("<!doctype html><meta charset=utf-8><title>jaxmis render study</title>"
+            "<h1>jaxmis render study</h1><p>One flip-book per scene and budget; the tables: "
+            f"<a href='report.md'>report.md</a>.</p><ul>{links}</ul>")
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--results", type=Path, default=Path("results/render"))
     args = parser.parse_args()
-    rows, references = [], {}
+    rows, pages = [], []
     for folder in sorted(p for p in args.results.iterdir() if (p / "reference.exr").exists()):
-        scene_table, references[folder.name] = scene_rows(folder, args.results / "images")
+        scene_table, data = scene_rows(folder)
         rows += scene_table
+        pages += flipbooks(args.results, folder.name, data)
     if not rows:
         raise SystemExit(f"no results under {args.results}: run experiments/render_study.py")
     io.write_text(args.results / "report.md", markdown(rows))
-    io.write_text(args.results / "index.html", page(rows, references))
+    io.write_text(args.results / "index.html", index(pages))
     io.write_json(args.results / "errors.json", rows)
     print(markdown(rows))
 

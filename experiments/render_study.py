@@ -1,27 +1,31 @@
 """Every MIS strategy on the built-in scenes, at equal samples and at equal time.
 
 For each scene: a reference (power heuristic, high spp), then each method at `--spp` and each
-method for the wall time the power heuristic took at `--spp`. Raw results only:
-`results/render/<scene>/<budget>/<method>.exr` (+ `.json` sidecar with config, seed, timings).
+method for the wall time the scene's baseline (the power heuristic) took at `--spp`. Renders
+are tasks of a `jaxmis.sweep.Sweep`: `--workers N` renders on a local cluster of N processes,
+`--cluster ADDRESS` on a running Dask scheduler; the baseline's timed render and the
+equal-time renders run alone on their machine; a rerun skips the renders whose results exist.
+Raw results only: `results/render/<scene>/<budget>/<method>.exr` (+ `.json` sidecar with
+config, seed, timings, where it ran; the EXRs hold the
+α/weight layers), `results/render/sweep.json` (every task's outcome).
 `experiments/render_report.py` makes the tables and the HTML page from them.
 
 Usage: python experiments/render_study.py [--scenes veach tilted many-lights] [--spp 16]
-       [--ref-spp 1024] [--resolution 128x128] [--out results/render]
+       [--ref-spp 1024] [--resolution 128x128] [--out results/render] [--workers N]
+       [--cluster ADDRESS]
 """
 
 import argparse
+import sys
 from pathlib import Path
 
-from jaxmis import io
-from jaxmis.estimators import make_strategy
-from jaxmis.render.builtin import builtin_scene
-from jaxmis.render.output import write_render
-from jaxmis.render.render import RenderConfig, render
+from jaxmis import sweep
+from jaxmis.sweep import Sweep, Task
 
 
 def _m(strategy, techniques, light_selection="uniform", **options):
-    return {"strategy": make_strategy(strategy, **options),
-            "techniques": tuple(techniques.split(",")), "light_selection": light_selection}
+    return {"strategy": {"name": strategy, **options},
+            "techniques": techniques, "light_selection": light_selection}
 
 
 # The methods per scene: named (strategy, techniques, options). The light techniques follow
@@ -68,14 +72,6 @@ REFERENCE = {"veach": _m("power", "bsdf,spherical"), "tilted": _m("power", "sphe
 TIME_BASELINE = {"veach": "power", "tilted": "power", "many-lights": "power-uniform"}
 
 
-def _run(scene, method: dict, budget: dict, seed: int, path: Path, command_config: dict):
-    config = RenderConfig(seed=seed, **method, **budget)
-    result = render(scene, config)
-    meta = io.run_metadata(seed=seed, config={"scene": scene.name, **command_config})
-    write_render(result, path, {"run": meta})
-    return result.stats
-
-
 def main():
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--scenes", nargs="+", default=list(METHODS), choices=list(METHODS))
@@ -84,25 +80,37 @@ def main():
     parser.add_argument("--resolution", default="128x128")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--out", type=Path, default=Path("results/render"))
+    sweep.add_arguments(parser)
     args = parser.parse_args()
-    width, height = (int(v) for v in args.resolution.split("x"))
-    for name in args.scenes:
-        scene = builtin_scene(name, width=width, height=height)
-        out = args.out / name
-        settings = vars(args) | {"out": str(args.out)}
-        _run(scene, REFERENCE[name], {"spp": args.ref_spp}, 1000 + args.seed,
-             out / "reference.exr", settings)
-        walls = {}
-        for method, spec in METHODS[name].items():
-            stats = _run(scene, spec, {"spp": args.spp}, args.seed,
-                         out / "equal-spp" / f"{method}.exr", settings)
-            walls[method] = stats["wall_seconds"]
-        # equal time: every method gets the (warm) time of the baseline at --spp
-        budget = walls[TIME_BASELINE[name]]
-        for method, spec in METHODS[name].items():
-            _run(scene, spec, {"time_budget": budget}, args.seed,
-                 out / "equal-time" / f"{method}.exr", settings)
+    resolution = tuple(int(v) for v in args.resolution.split("x"))
+
+    def task(name, path, method, exclusive=False, **budget):
+        return Task(f"{name}/{path}.exr", name,
+                    method | budget | {"seed": args.seed, "layers": True},
+                    resolution=resolution, exclusive=exclusive)
+
+    with Sweep(args.out, workers=args.workers, cluster=args.cluster) as study:
+        first = []
+        for name in args.scenes:
+            first.append(Task(f"{name}/reference.exr", name, REFERENCE[name]
+                              | {"spp": args.ref_spp, "seed": 1000 + args.seed},
+                              resolution=resolution))
+            # the baseline's time at --spp is the equal-time budget: measured alone
+            first += [task(name, f"equal-spp/{method}", spec, method == TIME_BASELINE[name],
+                           spp=args.spp) for method, spec in METHODS[name].items()]
+        done = study.run(first)
+        timed = []
+        for name in args.scenes:
+            baseline = done[f"{name}/equal-spp/{TIME_BASELINE[name]}.exr"]
+            if baseline.status == "failed":
+                print(f"{name}: no equal-time renders (the baseline failed)", file=sys.stderr)
+                continue
+            budget = baseline.stats["wall_seconds"]
+            timed += [task(name, f"equal-time/{method}", spec, True, time_budget=budget)
+                      for method, spec in METHODS[name].items()]
+        results = list(done.values()) + list(study.run(timed).values())
+    return 1 if any(r.status == "failed" for r in results) else 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
