@@ -40,7 +40,8 @@ def test_cpu_shares_and_pinning_variables():
 
 
 def test_bad_tasks_fail_alone(tmp_path, capsys):
-    good = Task("good.npy", "veach", {"strategy": "power", "spp": 1}, resolution=(4, 3))
+    good = tiny_tasks()[0]  # the cluster test's kernel: compiled once in this process
+    good = Task("good.npy", good.scene, good.config, good.resolution)
     bad = [Task("magic.npy", "veach", {"strategy": "magic", "spp": 1}),
            Task("missing.npy", str(tmp_path / "missing.xml"), {"spp": 1})]
     with Sweep(tmp_path, progress=False) as run:
