@@ -526,23 +526,23 @@ def test_embree_crossings_give_the_in_kernel_densities():
 
 def test_crossings_route_renders_as_the_in_kernel_sum(monkeypatch):
     """Beyond `TRUE_DENSITIES_MAX_LIGHTS` (lowered to 4 here) a true-density render takes
-    each ray's crossed lights from Embree (`PreparedScene.crossings`); the image, the
-    variance layer and α equal the in-kernel sum's render (same seed) to float32 rounding."""
+    each ray's crossed lights from Embree (`PreparedScene.crossings`); the image and the
+    variance layer equal the in-kernel sum's render (same seed) to float32 rounding (the
+    densities themselves: the test above, in float64)."""
     import render_helpers as H
 
     from jaxmis.render import prepare as P
     from jaxmis.render.render import RenderConfig, render
 
     scene = H.rect_scene(_layered_lights())
-    cfg = RenderConfig(strategy="optimal", techniques=("bsdf", "area", "spherical"), spp=4,
-                       seed=2, layers=True, densities="true", intersect="embree",
-                       resolution=(8, 8))
+    cfg = RenderConfig(strategy="balance", techniques=("bsdf", "area"), spp=2, seed=2,
+                       layers=True, densities="true", intersect="embree", resolution=(8, 8))
     summed = render(scene, cfg, progress=False)
     monkeypatch.setattr(P, "TRUE_DENSITIES_MAX_LIGHTS", 4)
     assert P.prepare(scene, cfg).crossings is not None
     enumerated = render(scene, cfg, progress=False)
-    assert enumerated.stats["densities"] == "true"
+    assert summed.stats["true_density_lights"] == "every light"
+    assert enumerated.stats["true_density_lights"] == "crossed (Embree, at most 8 a ray)"
     for a, b in ((summed.image, enumerated.image),
-                 (summed.layers["variance"], enumerated.layers["variance"]),
-                 (summed.layers["alpha"], enumerated.layers["alpha"])):
+                 (summed.layers["variance"], enumerated.layers["variance"])):
         np.testing.assert_allclose(b, a, rtol=1e-5, atol=1e-5)

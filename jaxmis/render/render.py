@@ -459,6 +459,11 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
         "timing_note": TIMING_NOTE,
         "intersection": "kernel" if prepared.in_kernel else "embree",
         "densities": prepared.densities,
+        # true densities: summed over every light in the kernel, or over the lights Embree
+        # found each ray crossing (beyond `integrator.TRUE_DENSITIES_MAX_LIGHTS` lights)
+        "true_density_lights": (None if prepared.densities != "true" else "every light"
+                                if prepared.crossings is None else
+                                f"crossed (Embree, at most {prepared.crossings.max_hits} a ray)"),
         "passes_per_call": pipeline.passes_per_call,
         # the share of samples shaded (the seen prefixes, see `passes.SEEN_STEPS`), and the
         # work items that ran whole because a camera ray outside their prefix hit
