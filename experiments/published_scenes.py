@@ -20,12 +20,14 @@ Per file:
    are cached in `<out>/references/` keyed by the file's SHA-256, variant and spp.
 3. The image mean's relative difference (standard error from the spread of jaxmis's rounds
    and the reference's chunks), and the 8x8-block test: |jaxmis - reference| <= 4 sigma per
-   block and channel. A block where jaxmis's rounds all agree (zero estimated variance: no
-   sample reached a light, as in a gaussian filter's tail beside a bright light) takes the
-   largest variance of rare hits instead of 0: per pixel mu B / N, mu the reference's
-   value, B the largest value of one sample (the brightest emitter's radiance), N jaxmis's
-   samples; the table counts such blocks, and how many of the blocks beyond 4 sigma they
-   are. (Silent blocks are thereby tested only down to about sqrt(B / N) per pixel.)
+   block and channel, beyond 1e-4 of the block's value (float32 rounding). A *silent*
+   block (at most one of jaxmis's rounds non-zero, or all rounds equal: hardly any sample
+   reached a light, as in a gaussian filter's tail beside a bright light, so the rounds'
+   spread says little) takes at least the largest variance of rare hits: per pixel
+   mu B / N, mu the reference's value, B the largest value of one sample (the brightest
+   emitter's radiance), N jaxmis's samples; the table counts such blocks, and how many of
+   the blocks beyond 4 sigma they are. (A silent block is thereby flagged only where the
+   reference's block value exceeds about 16 B / (64 N).)
 
 Writes `<out>/result.json` (configuration, seeds, versions, per-file numbers and the worst
 blocks), `<out>/table.md` and `<out>/<file>-jaxmis.npz` (the rounds), atomically; prints the
@@ -56,6 +58,9 @@ from validate_mitsuba import light_technique, pick_variant  # noqa: E402
 DEFAULT_SCENES = ("scenes/cbox/cbox-rgb.xml", "scenes/cbox/mts1-cbox-rgb.xml",
                   "scenes/cbox/cbox.xml", "docs/scenes/integrator_direct_both.xml")
 BLOCK, K_SIGMA = 8, 4.0
+# float32 films: a block both renderers see without noise (inside a light seen directly)
+# still differs by rounding, ~1e-5 relative in Mitsuba's weighted splats over 1e3-1e4 samples
+ROUNDING = 1e-4
 MAX_SAMPLES_PER_CALL = 1 << 24  # Mitsuba's wavefront per call (LLVM variant memory)
 
 
@@ -126,15 +131,17 @@ def compare(jx: np.ndarray, ref: np.ndarray, jx_samples: int, sample_bound) -> d
     bj, br = blocks(jx_mean).mean((1, 3)), blocks(ref_mean).mean((1, 3))
     vj = blocks(jx_var).sum((1, 3)) / BLOCK**4
     vr = blocks(ref_var).sum((1, 3)) / BLOCK**4
-    # Silent blocks (every round the same: no jaxmis sample reached a light, as in a gaussian
-    # filter's tail beside a bright light) say nothing of jaxmis's variance. A pixel of mean
-    # mu whose samples are 0 or at most B has a per-sample variance of at most mu B.
-    silent = vj == 0
-    rare = ref_mean.clip(0) * np.asarray(sample_bound) / jx_samples
-    vj = np.where(silent, blocks(rare).sum((1, 3)) / BLOCK**4, vj)
+    # Sparse blocks (at most one round non-zero, or every round the same: hardly any jaxmis
+    # sample reached a light, as in a gaussian filter's tail beside a bright light) say
+    # little of jaxmis's variance. A pixel of mean mu whose samples are 0 or at most B has a
+    # per-sample variance of at most mu B.
+    nonzero_rounds = sum((blocks(r).mean((1, 3)) != 0).astype(int) for r in jx)
+    silent = (vj == 0) | (nonzero_rounds < 2)
+    rare = blocks(ref_mean.clip(0) * np.asarray(sample_bound) / jx_samples).sum((1, 3))
+    vj = np.where(silent, np.maximum(vj, rare / BLOCK**4), vj)
     sigma = np.sqrt(vj + vr)
-    z = np.where(sigma > 0, np.abs(bj - br) / np.where(sigma > 0, sigma, 1), 0.0)
-    z = np.where((sigma == 0) & (bj != br), np.inf, z)
+    excess = np.maximum(np.abs(bj - br) - ROUNDING * np.abs(br), 0)
+    z = np.where(sigma > 0, excess / np.where(sigma > 0, sigma, 1), np.where(excess > 0, np.inf, 0))
     beyond = z > K_SIGMA
     worst = sorted(np.argwhere(beyond).tolist(), key=lambda t: -z[tuple(t)])[:12]
     return {
