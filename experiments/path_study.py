@@ -6,9 +6,10 @@ at equal spp and at equal time.
         [--continuation fresh|bsdf] [--variant llvm_ad_rgb] [--timing-rounds 3]
         [--out results/path]
 
-Per scene (default: `tests/scenes/box_area_v3.xml`, `tests/scenes/spheres_v05.xml`,
-`tests/scenes/veach_v05.xml` (glossy: rough conductors), `tests/scenes/box_materials.xml`
-(rough plastic) and `experiments/scenes/room.xml`), the film resized to `--resolution`
+Per scene (default: `tests/scenes/box_area_v3.xml` (rough plastic and conductor walls),
+`tests/scenes/spheres_v05.xml`, `tests/scenes/veach_v05.xml` (the glossy scene: rough
+conductors of four roughnesses) and `experiments/scenes/room.xml`), the film resized to
+`--resolution`
 (both renderers: the file's film width and height are rewritten):
 
 1. References: Mitsuba 3 `path` (`--variant`; scalar_rgb where llvm_ad_rgb cannot run) at
@@ -96,6 +97,7 @@ def study(path: pathlib.Path, args) -> dict:
             for d in range(1, args.max_depth + 1)}
     ref = refs[args.max_depth]
     depth_refs = [refs[v + 2].mean(0) - refs[v + 1].mean(0) for v in range(args.max_depth - 1)]
+    mitsuba_chunks(mi_scene, args.max_depth, args.spp, 1)  # compiles (llvm) the kernels
     start = time.perf_counter()
     mitsuba_chunks(mi_scene, args.max_depth, args.spp, 1)
     mitsuba_rate = ref[0].shape[0] * ref[0].shape[1] * args.spp / (time.perf_counter() - start)
@@ -164,7 +166,6 @@ def main() -> None:
                         default=[ROOT / "tests/scenes/box_area_v3.xml",
                                  ROOT / "tests/scenes/spheres_v05.xml",
                                  ROOT / "tests/scenes/veach_v05.xml",
-                                 ROOT / "tests/scenes/box_materials.xml",
                                  ROOT / "experiments/scenes/room.xml"])
     parser.add_argument("--resolution", type=lambda s: tuple(map(int, s.split("x"))),
                         help="WxH: both renderers' film (default: the file's)")
