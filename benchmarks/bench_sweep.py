@@ -2,15 +2,17 @@
 clusters of 2 workers, pinned (each to its share of the CPUs, `jaxmis.sweep.pin_threads`) and
 unpinned (every worker sees every CPU: XLA, Embree and the CPU devices oversubscribe).
 
-Each configuration renders the same tasks into its own folder after a warm-up sweep that
-fills the compilation cache; rounds alternate the configurations. Prints the wall time of
-each sweep (cluster start-up excluded, shown apart) and the ratios to `--workers 1`.
+The three stay open side by side; each first renders warm-up tasks (every worker imports
+JAX and compiles the kernels: a fresh worker's cost, shown apart), then the rounds alternate
+the configurations, each rendering the same tasks into a fresh folder. Prints the wall time
+of each sweep and the throughput ratios to `--workers 1`.
 
     python benchmarks/bench_sweep.py [--scene box_area_v3] [--resolution 96x96] [--spp 16]
                                      [--tasks 8] [--rounds 2]
 """
 
 import argparse
+import contextlib
 import shutil
 import tempfile
 import time
@@ -27,24 +29,23 @@ def tasks(args, tag: str) -> list[Task]:
                   "seed": k}, resolution=(width, height)) for k in range(args.tasks)]
 
 
-def timed_sweep(folder: Path, workers: int, pinned: bool, todo) -> tuple[float, float]:
-    """(start-up seconds, sweep seconds)."""
-    start = time.perf_counter()
-    with Sweep(folder, workers=workers, progress=False) as run:
-        if workers > 1:
-            if not pinned:  # the same cluster without the pinning variables
-                run._cluster = unpinned_cluster(workers)
-                from distributed import Client
+def open_sweep(folder: Path, workers: int, pinned: bool) -> Sweep:
+    run = Sweep(folder, workers=workers, progress=False)
+    if workers > 1 and not pinned:  # the same cluster without the pinning variables
+        from distributed import Client
 
-                run._client = Client(run._cluster)
-            run.client.run(lambda: None)
-        ready = time.perf_counter()
-        results = run.run(todo)
-        done = time.perf_counter()
+        run._cluster = unpinned_cluster(workers)
+        run._client = Client(run._cluster)
+    return run
+
+
+def timed(run: Sweep, todo) -> float:
+    start = time.perf_counter()
+    results = run.run(todo)
     failed = [r.error for r in results.values() if r.status != "done"]
     if failed:
         raise SystemExit(f"bench_sweep: {len(failed)} renders failed: {failed[0]}")
-    return ready - start, done - ready
+    return time.perf_counter() - start
 
 
 def unpinned_cluster(workers: int):
@@ -70,18 +71,19 @@ def main():
         args.scene = str(scene_file)
     configurations = {"in-process": (1, True), "2 pinned": (2, True), "2 unpinned": (2, False)}
     walls = {name: [] for name in configurations}
-    with tempfile.TemporaryDirectory() as scratch:
+    with tempfile.TemporaryDirectory() as scratch, contextlib.ExitStack() as stack:
         scratch = Path(scratch)
-        for name, (workers, pinned) in configurations.items():  # warm the compile cache
-            timed_sweep(scratch / "warm" / name, workers, pinned, tasks(args, "warm")[:2])
+        sweeps = {}
+        for name, (workers, pinned) in configurations.items():
+            sweeps[name] = stack.enter_context(open_sweep(scratch / name, workers, pinned))
+            warm = timed(sweeps[name], tasks(args, "warm")[:2 * workers])
+            print(f"{name}: start-up and warm-up {warm:.1f} s", flush=True)
         for round_ in range(args.rounds):
-            for name, (workers, pinned) in configurations.items():
-                folder = scratch / f"{round_}-{name}"
-                startup, wall = timed_sweep(folder, workers, pinned, tasks(args, name))
+            for name, run in sweeps.items():
+                wall = timed(run, tasks(args, f"round{round_}"))
                 walls[name].append(wall)
-                print(f"round {round_} {name}: start-up {startup:.1f} s, sweep {wall:.1f} s",
-                      flush=True)
-                shutil.rmtree(folder)
+                print(f"round {round_} {name}: sweep {wall:.1f} s", flush=True)
+                shutil.rmtree(scratch / name / f"round{round_}")
     base = walls["in-process"]
     for name, values in walls.items():
         ratios = [b / v for b, v in zip(base, values)]

@@ -9,8 +9,6 @@ result is written atomically, `jaxmis.io`; signals are handled by `jaxmis.interr
 import argparse
 import contextlib
 import json
-import math
-import os
 import signal
 import sys
 import warnings

@@ -35,7 +35,6 @@ import logging
 import os
 import socket
 import sys
-import time
 import traceback
 import warnings
 from collections.abc import Iterable, Sequence
