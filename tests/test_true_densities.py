@@ -246,6 +246,7 @@ def test_densities_option_checked_recorded_and_on_the_command_line(tmp_path, cap
                  "--densities", "true", "--checkpoint", str(tmp_path / "c"),
                  "--out", str(out)]) == 0
     assert '"densities": "true"' in (tmp_path / "x.npy.json").read_text()
+    assert '"true_density_lights": "every light"' in (tmp_path / "x.npy.json").read_text()
     assert main(["render", "boards", "--resolution", "4x4", "--spp", "1", "--quiet",
                  "--densities", "auto", "--out", str(tmp_path / "y.npy")]) == 0
     sidecar = json.loads((tmp_path / "y.npy.json").read_text())
@@ -525,24 +526,25 @@ def test_embree_crossings_give_the_in_kernel_densities():
 
 
 def test_crossings_route_renders_as_the_in_kernel_sum(monkeypatch):
-    """Beyond `TRUE_DENSITIES_MAX_LIGHTS` (lowered to 4 here) a true-density render takes
-    each ray's crossed lights from Embree (`PreparedScene.crossings`); the image and the
-    variance layer equal the in-kernel sum's render (same seed) to float32 rounding (the
-    densities themselves: the test above, in float64)."""
+    """Beyond `TRUE_DENSITIES_MAX_LIGHTS` (lowered to 4 here) a true-density pass takes each
+    ray's crossed lights from Embree (`PreparedScene.crossings`, through the Embree path's
+    pipeline); its integrand and every technique's density at every sample equal the
+    in-kernel sum's pass (same seed) to float32 rounding."""
     import render_helpers as H
 
     from jaxmis.render import prepare as P
-    from jaxmis.render.render import RenderConfig, render
+    from jaxmis.render.render import RenderConfig, trace_pass
 
     scene = H.rect_scene(_layered_lights())
-    cfg = RenderConfig(strategy="balance", techniques=("bsdf", "area"), spp=2, seed=2,
-                       layers=True, densities="true", intersect="embree", resolution=(8, 8))
-    summed = render(scene, cfg, progress=False)
+    cfg = RenderConfig(techniques=("bsdf", "area"), seed=2, densities="true",
+                       intersect="embree", resolution=(8, 8))
+    summed = P.prepare(scene, cfg)
     monkeypatch.setattr(P, "TRUE_DENSITIES_MAX_LIGHTS", 4)
-    assert P.prepare(scene, cfg).crossings is not None
-    enumerated = render(scene, cfg, progress=False)
-    assert summed.stats["true_density_lights"] == "every light"
-    assert enumerated.stats["true_density_lights"] == "crossed (Embree, at most 8 a ray)"
-    for a, b in ((summed.image, enumerated.image),
-                 (summed.layers["variance"], enumerated.layers["variance"])):
-        np.testing.assert_allclose(b, a, rtol=1e-5, atol=1e-5)
+    enumerated = P.prepare(scene, cfg)
+    assert summed.crossings is None and enumerated.crossings is not None
+    pixels = np.arange(64)
+    (_, a, _), (_, b, _) = (trace_pass(p, p.arrays, pixels, 2, 0, {})
+                            for p in (summed, enumerated))
+    assert np.count_nonzero(np.asarray(a.pdfs)[..., 1]) > 20  # area densities reached
+    np.testing.assert_allclose(np.asarray(b.pdfs), np.asarray(a.pdfs), rtol=1e-5, atol=0)
+    np.testing.assert_allclose(np.asarray(b.f), np.asarray(a.f), rtol=1e-5, atol=0)
