@@ -9,7 +9,11 @@ pixels whose optimal α of a technique is negative, and the exact optima of
 `<results>/teaser.html`, a flip-book (`flipbook.py`) of the seed-0 images with their error
 maps and α / weight layers.
 
-Usage: python experiments/teaser_report.py [--results results/teaser]
+With `teaser_footprint.py`'s results (`--footprint`, default `results/teaser-footprint`), the
+report adds their table; a `--results` folder with an equal-time run alone gets the
+equal-time lines and table.
+
+Usage: python experiments/teaser_report.py [--results results/teaser] [--footprint DIR]
 """
 
 import argparse
@@ -36,7 +40,9 @@ PAIRS = (("area pair (AU)", "power AU", "optimal AU"),
          ("AU, floor 0.1", "power AU floor 0.1", "optimal AU floor 0.1"),
          ("AU, 128 training passes", "power AU training 128", "optimal AU training 128"),
          ("AU, 128 training passes, floor 0.1", "power AU training 128 floor 0.1",
-          "optimal AU training 128 floor 0.1"))
+          "optimal AU training 128 floor 0.1"),
+         ("AU, 512 training passes, floor 0.1", "power AU training 512 floor 0.1",
+          "optimal AU training 512 floor 0.1"))
 
 
 class TeaserReference(Reference):
@@ -72,11 +78,17 @@ def summarize(folder: Path, ref: Reference) -> dict:
 
 
 def collect(results: Path) -> dict:
-    study = json.loads((results / "study.json").read_text())
-    ref = TeaserReference(results / "reference", study["scene"])
-    out = {"study": study, "reference": ref}
     timed = results / "equal-time.json"
-    out["equal-time.json"] = json.loads(timed.read_text()) if timed.exists() else None
+    timed = json.loads(timed.read_text()) if timed.exists() else None
+    if (results / "study.json").exists():
+        study = json.loads((results / "study.json").read_text())
+    elif timed:  # an equal-time run alone (`teaser_study.py --step equal-time`)
+        study = timed
+    else:
+        raise SystemExit(f"{results}: neither study.json nor equal-time.json (run "
+                         "experiments/teaser_study.py)")
+    ref = TeaserReference(results / "reference", study["scene"])
+    out = {"study": study, "reference": ref, "equal-time.json": timed}
     for budget in ("equal-spp", "equal-time"):
         folder = results / budget
         out[budget] = {p.name: summarize(p, ref) for p in sorted(folder.iterdir())
@@ -186,14 +198,59 @@ def equal_time_lines(data: dict) -> list[str]:
     return lines
 
 
+def footprint_lines(path: Path) -> list[str]:
+    """The table of `teaser_footprint.py`'s `footprint.json`, if it ran."""
+    if not path.exists():
+        return []
+    d = json.loads(path.read_text())
+    s = d["settings"]
+    lines = ["", "## The pixel footprint's share (`teaser_footprint.py`)", "",
+             f"The centred {s['window']:g} of the image (its own film: the field of view "
+             f"narrowed around it, the same rays per pixel), {s['spp']} spp, {s['seeds']} seeds, "
+             f"AU with trained floor {s['floor']:g}, {s['densities']} densities; tiles and "
+             "training passes scaled to the same screen area and training samples per tile; "
+             f"own reference per row ({s['ref_spp']} spp). Power / optimal relMSE, the ratio of "
+             "the seeds' means and the mean ± se of the per-seed ratios:", "",
+             "| resolution | pixel area (256² = 1) | camera | tile | training | pixels | "
+             "power relMSE | optimal relMSE | ratio of means | per seed |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for row in d["rows"]:
+        p, o = (mean_se(row["relmse"][k]) for k in ("power", "optimal"))
+        lines.append(f"| {row['resolution']}² | {(256 / row['resolution']) ** 2:.4g} | "
+                     f"{row['camera']} | {row['selection_tile']} | "
+                     f"{row['selection_training']} | {row['pixels']} | {fmt(p)} | {fmt(o)} | "
+                     f"{row['ratio_of_means']:.2f} | {fmt(tuple(row['ratio_per_seed']), 3)} |")
+    return lines
+
+
+def equal_time_report(results: Path, data: dict, footprint: Path) -> None:
+    """`report.md` of an equal-time run alone (no equal-spp results under `results`)."""
+    settings, time = data["study"]["settings"], data["equal-time"]
+    lines = ["# The teaser at equal time", "",
+             f"Scene `{data['study']['scene']}`, {settings['resolution']}, optimal at "
+             f"{settings['spp']} spp sets each pair's budget; {settings['seeds']} seeds; "
+             f"trained selection {settings['training']} passes, tiles of {settings['tile']}, "
+             f"floor 0, {settings.get('densities', 'split')} densities. relMSE over the pixels "
+             f"that see no light directly, against the {data['reference'].chunks}-chunk "
+             "reference (its own error subtracted).", "", *equal_time_lines(data), "",
+             *table(time, "power AU"), *footprint_lines(footprint)]
+    jio.write_text(results / "report.md", "\n".join(lines))
+    print(results / "report.md")
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--results", type=Path,
-                        default=Path(__file__).resolve().parents[1] / "results" / "teaser")
+    root = Path(__file__).resolve().parents[1]
+    parser.add_argument("--results", type=Path, default=root / "results" / "teaser")
+    parser.add_argument("--footprint", type=Path, default=root / "results" / "teaser-footprint",
+                        help="teaser_footprint.py's results (its table is added if present)")
     args = parser.parse_args()
     data = collect(args.results)
     spp, time = data["equal-spp"], data["equal-time"]
     settings = data["study"]["settings"]
+    footprint = args.footprint / "footprint.json"
+    if not spp:
+        return equal_time_report(args.results, data, footprint)
     gain = ratio(spp["power AU"]["relmse"], spp["optimal AU"]["relmse"])
     singles = {k: v for k, v in spp.items() if k.startswith("single")}
     best_single = min(singles, key=lambda k: singles[k]["relmse"][0])
@@ -235,7 +292,7 @@ def main():
               + ", ".join(f"{k} {v:.1%}" for k, v in negative.items()) + ".", "",
               f"## Equal samples ({settings['spp']} spp)", "", *table(spp, "power AU"), "",
               *(["## Equal time", "", *table(time, "power AU"), ""]
-                if "power AU" in time else [])]
+                if "power AU" in time else []), *footprint_lines(footprint)]
     jio.write_text(args.results / "report.md", "\n".join(lines))
     views = {}
     for name in FLIPBOOK + ("mitsuba",):

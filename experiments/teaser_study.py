@@ -13,8 +13,8 @@ uniform partner) unless a method says otherwise.
 2. **Equal samples** (`--step equal-spp`, the default; `--spp`, `--seeds` seeds): every
    method of `METHODS`; seed 0 with layers (alpha of the optimal strategies, weights of the
    heuristics). Writes `study.json`.
-3. **Equal time** (`--step equal-time`, a separate run on the reference of step 1, meant for
-   a quiet machine: its walls are the result): per technique pair of `EQUAL_TIME`, optimal
+3. **Equal time** (`--step equal-time`, a separate run meant for a quiet machine: its walls
+   are the result; on the reference of step 1, rendered first if `--out` has none): per technique pair of `EQUAL_TIME`, optimal
    at `--spp` (training and final solve in its wall), then the pair's other methods for the
    mean wall of optimal; Mitsuba 3 `direct` (power heuristic, one emitter + one BSDF sample,
    uniform selection) at the spp that fits optimal AU's time (measured on the warm Mitsuba).
@@ -29,6 +29,7 @@ variance, which no weighting removes, is left out (`--out results/teaser-fixed-c
 --only 'power AU' 'optimal AU'`).
 
 Usage: python experiments/teaser_study.py [--step equal-spp|equal-time] [--spp 20] [--seeds 4]
+       [--first-seed 0]
        [--resolution 256x256] [--ref-spp 512] [--tile 4] [--training 8] [--densities split]
        [--mitsuba auto|off] [--only M ...] [--fixed-camera] [--out DIR]
 """
@@ -77,6 +78,11 @@ METHODS = {
     "optimal AU tile 1": (Optimal(), AU, {"selection_tile": 1}),
     "power AU tile 8": (Power(), AU, {"selection_tile": 8}),
     "optimal AU tile 8": (Optimal(), AU, {"selection_tile": 8}),
+    # more training than the grid's best (its exact optimum still rose from 32 to 128)
+    "power AU training 512 floor 0.1": (Power(), AU, {"selection_training": 512,
+                                                      "selection_floor": 0.1}),
+    "optimal AU training 512 floor 0.1": (Optimal(), AU, {"selection_training": 512,
+                                                          "selection_floor": 0.1}),
     # the training budget of the best exact optimum (teaser_optimum.py --grid)
     "power AU training 128": (Power(), AU, {"selection_training": 128}),
     "optimal AU training 128": (Optimal(), AU, {"selection_training": 128}),
@@ -116,21 +122,30 @@ class Study:
         return result.stats
 
 
+def reference(study: Study, bar) -> None:
+    """`REFERENCE` at `--ref-spp` in `REFERENCE_CHUNKS` chunks of distinct seeds (a chunk
+    already under `--out` is kept)."""
+    ref_spp = -(-study.args.ref_spp // REFERENCE_CHUNKS)
+    for k in range(REFERENCE_CHUNKS):
+        if (study.out / "reference" / f"chunk{k}.npy").exists():
+            bar.update(1)
+            continue
+        study.run(REFERENCE, {"spp": ref_spp}, 10_000 + k,
+                  study.out / "reference" / f"chunk{k}.npy")
+        bar.update(1)
+
+
 def equal_spp(study: Study, methods: dict) -> None:
     args = study.args
     walls = {}
     with tqdm(total=REFERENCE_CHUNKS + args.seeds * len(methods), desc="teaser equal spp",
               unit="render") as bar:
-        ref_spp = -(-args.ref_spp // REFERENCE_CHUNKS)
-        for k in range(REFERENCE_CHUNKS):
-            study.run(REFERENCE, {"spp": ref_spp}, 10_000 + k,
-                      args.out / "reference" / f"chunk{k}.npy")
-            bar.update(1)
+        reference(study, bar)
         for name, method in methods.items():
-            for seed in range(args.seeds):
+            for seed in range(args.first_seed, args.first_seed + args.seeds):
                 stats = study.run(method, {"spp": args.spp}, seed,
                                   args.out / "equal-spp" / name / f"seed{seed}.exr",
-                                  layers=seed == 0)
+                                  layers=seed == args.first_seed)
                 walls.setdefault(name, []).append(stats["wall_seconds"])
                 bar.update(1)
     jio.write_json(args.out / "study.json", {"scene": study.scene.name,
@@ -140,13 +155,13 @@ def equal_spp(study: Study, methods: dict) -> None:
 
 def equal_time(study: Study) -> None:
     args = study.args
-    if not (args.out / "reference").is_dir():
-        raise SystemExit(f"--step equal-time: no reference under {args.out} (run --step "
-                         "equal-spp first)")
+    missing = not (args.out / "reference").is_dir()
     budgets = {}
     folder = args.out / "equal-time"
-    with tqdm(total=args.seeds * sum(map(len, EQUAL_TIME.values())),
-              desc="teaser equal time", unit="render") as bar:
+    with tqdm(total=args.seeds * sum(map(len, EQUAL_TIME.values()))
+              + missing * REFERENCE_CHUNKS, desc="teaser equal time", unit="render") as bar:
+        if missing:  # the equal-spp step's, when it has not run under --out
+            reference(study, bar)
         for pair, names in EQUAL_TIME.items():
             walls = []
             for seed in range(args.seeds):
@@ -180,6 +195,9 @@ def main():
     parser.add_argument("--step", choices=("equal-spp", "equal-time"), default="equal-spp")
     parser.add_argument("--spp", type=int, default=20)
     parser.add_argument("--seeds", type=int, default=4)
+    parser.add_argument("--first-seed", type=int, default=0,
+                        help="equal-spp seeds --first-seed .. + --seeds - 1 (to confirm a "
+                        "configuration picked on seeds 0-3 on fresh seeds)")
     parser.add_argument("--resolution", default="256x256")
     parser.add_argument("--ref-spp", type=int, default=512)
     parser.add_argument("--tile", type=int, default=4)
