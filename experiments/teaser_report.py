@@ -23,8 +23,9 @@ import math
 from pathlib import Path
 
 import numpy as np
+from scipy.ndimage import binary_dilation
 from flipbook import write_flipbook
-from paper_report import Reference, fmt, image_of, mean_se, ratio, technique_layers
+from paper_report import EPS, Reference, fmt, image_of, mean_se, ratio, technique_layers
 from teaser_scene import emitter_pixels, teaser_hall
 
 from jaxmis import io as jio
@@ -45,22 +46,38 @@ PAIRS = (("area pair (AU)", "power AU", "optimal AU"),
           "optimal AU training 512 floor 0.1"))
 
 
+#: `relmse_shaded` also leaves out the pixels this close (in pixels) to one that sees a light:
+#: a jittered camera ray still hits the light there now and then (the 4 x 4 grid of
+#: `emitter_pixels` misses it), an error common to every light technique (seeds 0-3 of
+#: 128 passes, floor 0.1, true densities: relMSE 0.22 in that ring for power and optimal
+#: alike, 344 of 65196 pixels, which pulls the image's power / optimal from 4.0 to 2.7)
+LIGHT_RING = 1
+
+
 class TeaserReference(Reference):
-    """`Reference` with the MSE (the paper's error measure) beside the relMSE, over the
-    pixels that see no emitter directly (`teaser_scene.emitter_pixels`)."""
+    """`Reference` with, over the pixels that see no emitter directly
+    (`teaser_scene.emitter_pixels`), the MSE (the paper's error measure) and `relmse_shaded`
+    (the relMSE without those pixels and their `LIGHT_RING`) beside the image's relMSE."""
 
     def __init__(self, folder: Path, scene: str):
         super().__init__(folder)
         if scene != "teaser-hall":
             raise SystemExit(f"{folder}: scene {scene!r}, expected 'teaser-hall'")
         h, w = self.image.shape[:2]
-        self.shaded = ~emitter_pixels(teaser_hall(w, h))
+        lights = emitter_pixels(teaser_hall(w, h))
+        self.shaded = ~lights
+        self.away = ~binary_dilation(lights, iterations=LIGHT_RING)
         chunks = np.stack([np.load(p) for p in sorted(folder.glob("chunk*.npy"))])
-        self.own_mse = float(np.mean((chunks.var(0, ddof=1) / len(chunks))[self.shaded]))
+        var = chunks.var(0, ddof=1) / len(chunks)
+        self.own_mse = float(np.mean(var[self.shaded]))
+        self.own_relmse_away = float(np.mean((var / (self.image**2 + EPS))[self.away]))
 
     def errors(self, image: np.ndarray) -> dict:
-        d2 = ((image - self.image) ** 2)[self.shaded]
-        return super().errors(image) | {"mse": float(np.mean(d2)) - self.own_mse}
+        d2 = (image - self.image) ** 2
+        return super().errors(image) | {
+            "mse": float(np.mean(d2[self.shaded])) - self.own_mse,
+            "relmse_shaded": float(np.mean((d2 / (self.image**2 + EPS))[self.away]))
+            - self.own_relmse_away}
 
 
 def summarize(folder: Path, ref: Reference) -> dict:
@@ -74,7 +91,9 @@ def summarize(folder: Path, ref: Reference) -> dict:
     return {"relmse": mean_se([e["relmse"] for e in errs]),
             "mse": mean_se([e["mse"] for e in errs]), "seconds": float(np.mean(walls)),
             "spp": float(np.mean(spps)), "seeds": len(files), "first": files[0],
-            "all": [e["relmse"] for e in errs], "all_mse": [e["mse"] for e in errs]}
+            "all": [e["relmse"] for e in errs], "all_mse": [e["mse"] for e in errs],
+            "relmse_shaded": mean_se([e["relmse_shaded"] for e in errs]),
+            "all_shaded": [e["relmse_shaded"] for e in errs]}
 
 
 def collect(results: Path) -> dict:
@@ -114,7 +133,11 @@ def pair_lines(rows: dict, budget: str) -> list[str]:
                 f"{fmt(ratio(p['relmse'], o['relmse']), 3)} (per seed {fmt(paired(p, o), 3)}: "
                 + ", ".join(f"{a / b:.2f}" for a, b in zip(p["all"], o["all"]))
                 + f"); MSE {fmt(ratio(p['mse'], o['mse']), 3)} (per seed "
-                f"{fmt(paired(p, o, 'all_mse'), 3)}).")
+                f"{fmt(paired(p, o, 'all_mse'), 3)}); relMSE away from the lights "
+                f"(`LIGHT_RING`) {fmt(ratio(p['relmse_shaded'], o['relmse_shaded']), 3)} "
+                f"(per seed {fmt(paired(p, o, 'all_shaded'), 3)}: "
+                + ", ".join(f"{a / b:.2f}" for a, b in zip(p["all_shaded"], o["all_shaded"]))
+                + ").")
     return lines
 
 
@@ -186,12 +209,16 @@ def equal_time_lines(data: dict) -> list[str]:
     lines = []
     for pair, budget in timed["time_budgets"].items():
         optimal = rows[budget["of"]]
-        parts = [f"{name.split()[0]} {fmt(ratio(rows[name]['relmse'], optimal['relmse']), 3)}"
+        def gain(name):
+            away = ratio(rows[name]["relmse_shaded"], optimal["relmse_shaded"])
+            return (f"{fmt(ratio(rows[name]['relmse'], optimal['relmse']), 3)} (away from the "
+                    f"lights {fmt(away, 3)})")
+
+        parts = [f"{name.split()[0]} {gain(name)}"
                  for name in rows if name.endswith(f" {pair}") and name != budget["of"]]
         if pair == "AU" and "mitsuba" in rows:
-            mitsuba = ratio(rows["mitsuba"]["relmse"], optimal["relmse"])
             parts.append(f"Mitsuba 3 direct ({rows['mitsuba']['spp']:.0f} spp, uniform "
-                         f"selection) {fmt(mitsuba, 3)}")
+                         f"selection) {gain('mitsuba')}")
         lines.append(f"- equal time, {pair} ({budget['seconds']:.2f} s, the mean wall of "
                      f"{budget['of']} at {budget['at_spp']} spp, training included): relMSE "
                      f"of method / {budget['of']}: " + ", ".join(parts) + ".")
@@ -230,8 +257,9 @@ def equal_time_report(results: Path, data: dict, footprint: Path) -> None:
              f"Scene `{data['study']['scene']}`, {settings['resolution']}, optimal at "
              f"{settings['spp']} spp sets each pair's budget; {settings['seeds']} seeds; "
              f"trained selection {settings['training']} passes, tiles of {settings['tile']}, "
-             f"floor 0, {settings.get('densities', 'split')} densities. relMSE over the pixels "
-             f"that see no light directly, against the {data['reference'].chunks}-chunk "
+             f"floor 0, {settings.get('densities', 'split')} densities. relMSE over all pixels "
+             "(and away from the lights: see `LIGHT_RING`), against the "
+             f"{data['reference'].chunks}-chunk "
              "reference (its own error subtracted).", "", *equal_time_lines(data), "",
              *table(time, "power AU"), *footprint_lines(footprint)]
     jio.write_text(results / "report.md", "\n".join(lines))
@@ -269,9 +297,11 @@ def main():
         f"pixel per pass), {settings['seeds']} seeds. Trained selection: "
         f"{settings['training']} discarded training passes, {settings['tile']}-pixel tiles, "
         "floor 0 unless the method says otherwise (AU = area@trained + area@uniform, SU = "
-        "spherical@trained + spherical@uniform, B = bsdf). relMSE = mean over pixels of "
+        "spherical@trained + spherical@uniform, B = bsdf). relMSE = mean over all pixels of "
         "(x − ref)² / (ref² + 0.01), MSE = mean of (x − ref)² (the paper's measure) "
-        "over the pixels that see no light directly, "
+        "over the pixels that see no light directly, relMSE away from the lights = the "
+        f"relMSE over those pixels less a {LIGHT_RING}-pixel ring around them (where a "
+        "jittered camera ray still hits a light now and then: an error common to all), "
         f"against a {data['reference'].chunks}-chunk reference ({settings['ref_spp']} spp; its own "
         f"relMSE {data['reference'].own_relmse:.2g} subtracted); mean ± standard error over "
         "the seeds; ratios with delta-method standard errors. Walls include the training "

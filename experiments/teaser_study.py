@@ -14,9 +14,9 @@ uniform partner) unless a method says otherwise.
    method of `METHODS`; seed 0 with layers (alpha of the optimal strategies, weights of the
    heuristics). Writes `study.json`.
 3. **Equal time** (`--step equal-time`, a separate run meant for a quiet machine: its walls
-   are the result; on the reference of step 1, rendered first if `--out` has none): per technique pair of `EQUAL_TIME`, optimal
-   at `--spp` (training and final solve in its wall), then the pair's other methods for the
-   mean wall of optimal; Mitsuba 3 `direct` (power heuristic, one emitter + one BSDF sample,
+   are the result; on the reference of step 1, rendered first if `--out` has none): per
+   technique pair of `EQUAL_TIME`, optimal at `--spp` (training and final solve in its
+   wall), then the pair's other methods for the mean wall of optimal; Mitsuba 3 `direct` (power heuristic, one emitter + one BSDF sample,
    uniform selection) at the spp that fits optimal AU's time (measured on the warm Mitsuba).
    Writes `equal-time.json`.
 
