@@ -279,6 +279,17 @@ def main():
     footprint = args.footprint / "footprint.json"
     if not spp:
         return equal_time_report(args.results, data, footprint)
+    if ("power AU" not in spp or "optimal AU" not in spp  # a run of some methods (`--only`)
+            or not any(k.startswith("single") for k in spp)):
+        base = next(k for k in spp if k.startswith("power"))
+        lines = [f"# The teaser: {', '.join(spp)}", "",
+                 f"Scene `{data['study']['scene']}`, {settings['resolution']}, "
+                 f"{settings['spp']} spp, trained selection {settings['training']} passes, "
+                 f"tiles of {settings['tile']}, {settings.get('densities', 'split')} "
+                 f"densities{', fixed camera' if settings.get('fixed_camera') else ''}.", "",
+                 *pair_lines(spp, f"{settings['spp']} spp"), "", *table(spp, base)]
+        jio.write_text(args.results / "report.md", "\n".join(lines))
+        return print(args.results / "report.md")
     gain = ratio(spp["power AU"]["relmse"], spp["optimal AU"]["relmse"])
     singles = {k: v for k, v in spp.items() if k.startswith("single")}
     best_single = min(singles, key=lambda k: singles[k]["relmse"][0])
