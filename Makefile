@@ -24,7 +24,7 @@ demo: venv
 	$(PY) experiments/render_report.py
 
 test: venv
-	$(PY) -m pytest -n 2 -q
+	$(PY) -m pytest -n 2 --dist loadfile -q
 
 bench: venv
 	$(PY) benchmarks/bench_solve.py
