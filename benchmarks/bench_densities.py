@@ -77,19 +77,27 @@ def scene_and_techniques(name: str, width: int, height: int, sets: str = "mitsub
     return HS.SCENES[name](), HS.TECHNIQUES[name][:3]
 
 
-def bench(scene, techniques, rounds: int, spp: int, bar) -> dict:
+def pass_times(scene, techniques, rounds: int, spp: int, bar, **config):
+    """Seconds per pass of every method in METHODS, `rounds` alternating rounds after one
+    warm-up round (compiles), and the last render's stats; None for rounds 0 (compile only)."""
     times = {m: [] for m in METHODS}
-    for r in range(rounds + 1):  # round 0 warms up (compiles)
+    for r in range(rounds + 1):
         for method in (list(METHODS) if r % 2 else list(METHODS)[::-1]):
             strategy, densities = METHODS[method]
             cfg = RenderConfig(strategy=strategy, techniques=techniques, spp=spp, seed=r,
-                               densities=densities)
+                               densities=densities, **config)
             stats = render(scene, cfg, progress=False).stats
             if r:
                 times[method].append(stats["wall_seconds"] / stats["spp"])
             bar.update(1)
-    if not rounds:
+    return (times, stats) if rounds else None
+
+
+def bench(scene, techniques, rounds: int, spp: int, bar) -> dict:
+    timed = pass_times(scene, techniques, rounds, spp, bar)
+    if timed is None:
         return None
+    times, stats = timed
     t = {m: np.asarray(v) for m, v in times.items()}
     ratios = {m: t[m] / t["power"] for m in METHODS}
     ratios["true / split (power)"] = t["power-true"] / t["power"]

@@ -34,18 +34,16 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "experiments")]  # this checkout's jaxmis
 
 import teaser_scene as TS  # noqa: E402
+from bench_densities import METHODS, pass_times  # noqa: E402
 
 from jaxmis.geometry.mesh import rectangle  # noqa: E402
 from jaxmis.geometry.transform import compose, rotate, scale, translate  # noqa: E402
 from jaxmis.io import run_metadata, write_json, write_text  # noqa: E402
 from jaxmis.render.bsdf import diffuse  # noqa: E402
 from jaxmis.render.integrator import TRUE_DENSITIES_MAX_LIGHTS  # noqa: E402
-from jaxmis.render.render import RenderConfig, render  # noqa: E402
 from jaxmis.render.scene import AreaEmitter, Shape  # noqa: E402
 
 TECHNIQUES = ("area@uniform", "area@power")
-METHODS = {"power": ("power", "split"), "optimal": ("optimal", "split"),
-           "power-true": ("power", "true"), "optimal-true": ("optimal", "true")}
 LIMIT = 1.25  # true may cost at most this much more per pass than split
 LIGHT_ROWS_Z = (-3.4, -2.0, 0.0, 1.5)  # two rows per bay, two over the front hall
 
@@ -74,18 +72,10 @@ def hall(num_lights: int, width: int, height: int):
 
 
 def bench(scene, path: str, rounds: int, spp: int, bar) -> dict:
-    times = {m: [] for m in METHODS}
-    for r in range(rounds + 1):  # round 0 warms up (compiles)
-        for method in (list(METHODS) if r % 2 else list(METHODS)[::-1]):
-            strategy, densities = METHODS[method]
-            cfg = RenderConfig(strategy=strategy, techniques=TECHNIQUES, spp=spp, seed=r,
-                               densities=densities, intersect=path)
-            stats = render(scene, cfg, progress=False).stats
-            if r:
-                times[method].append(stats["wall_seconds"] / stats["spp"])
-            bar.update(1)
-    if not rounds:
+    timed = pass_times(scene, TECHNIQUES, rounds, spp, bar, intersect=path)
+    if timed is None:
         return None
+    times, stats = timed
     t = {m: np.asarray(v) for m, v in times.items()}
     ratios = {"power": t["power-true"] / t["power"], "optimal": t["optimal-true"] / t["optimal"]}
     return {"seconds_per_pass": times, "paired_ratios": {k: v.tolist() for k, v in ratios.items()},
