@@ -26,6 +26,10 @@ conductors of four roughnesses) and `experiments/scenes/room.xml`), the film res
    strategies, compile excluded) and the equal-time ratio (relMSE x seconds per sample:
    inverse efficiency, optimal / power); samples/s of jaxmis and of Mitsuba `path` at the
    same spp in the same run.
+4. Mitsuba 3 `path` as a method: `--seeds` renders at `--spp` (seeds 2000 + s, independent
+   of the reference's), timed in the same alternating rounds as jaxmis's strategies (its
+   first, compiling call excluded); its relMSE and seconds per sample give the equal-time
+   ratios of every strategy against it (`over_mitsuba`).
 
 The block test needs a few seeds (its variance is estimated from their spread: with 2 seeds
 blocks beyond 4 sigma are expected). Small settings check that it runs; the issue's figures
@@ -97,14 +101,14 @@ def study(path: pathlib.Path, args) -> dict:
             for d in range(1, args.max_depth + 1)}
     ref = refs[args.max_depth]
     depth_refs = [refs[v + 2].mean(0) - refs[v + 1].mean(0) for v in range(args.max_depth - 1)]
+    pixels = ref[0].shape[0] * ref[0].shape[1]
     mitsuba_chunks(mi_scene, args.max_depth, args.spp, 1)  # compiles (llvm) the kernels
-    start = time.perf_counter()
-    mitsuba_chunks(mi_scene, args.max_depth, args.spp, 1)
-    mitsuba_rate = ref[0].shape[0] * ref[0].shape[1] * args.spp / (time.perf_counter() - start)
-    out = {"scene": str(path), "technique": technique, "max_depth": args.max_depth,
-           "resolution": list(ref.shape[2:0:-1]), "mitsuba_variant": mi.variant(),
-           "spp": args.spp, "seeds": args.seeds, "ref_spp": args.ref_spp * args.ref_chunks,
-           "mitsuba_samples_per_second": mitsuba_rate, "strategies": {}}
+
+    def mitsuba_seconds() -> float:
+        start = time.perf_counter()
+        mitsuba_chunks(mi_scene, args.max_depth, args.spp, 1)
+        return (time.perf_counter() - start) / (args.spp * pixels)
+
     ref_mean = ref.mean(0)
 
     def config(strategy, **fields):
@@ -112,12 +116,28 @@ def study(path: pathlib.Path, args) -> dict:
                             integrator="path", max_depth=args.max_depth,
                             continuation=args.continuation, **fields)
 
+    def relmse(image) -> float:
+        return float(np.mean((image - ref_mean) ** 2 / (ref_mean**2 + 1e-4)))
+
     seconds = {strategy: [] for strategy in args.strategies}
+    mitsuba_timings = []
     for _ in range(args.timing_rounds):  # alternating, so that load changes hit all alike
         for strategy in args.strategies:
             st = render(scene, config(strategy), progress=False).stats
-            seconds[strategy].append(st["wall_seconds"] / (st["spp"] * ref[0].shape[0]
-                                                           * ref[0].shape[1]))
+            seconds[strategy].append(st["wall_seconds"] / (st["spp"] * pixels))
+        mitsuba_timings.append(mitsuba_seconds())
+    mitsuba_images = np.stack([np.array(mi.render(
+        mi_scene, integrator=mi.load_dict({"type": "path", "max_depth": args.max_depth}),
+        spp=args.spp, seed=2000 + s), np.float64)[..., :3] for s in range(args.seeds)])
+    mitsuba = {"variant": mi.variant(), "relmse": mean_se([relmse(im) for im in mitsuba_images]),
+               "seconds_per_sample": (float(np.median(mitsuba_timings)) if mitsuba_timings
+                                      else None)}
+    if mitsuba["seconds_per_sample"] is not None:
+        mitsuba["samples_per_second"] = 1 / mitsuba["seconds_per_sample"]
+        mitsuba["inverse_efficiency"] = mitsuba["relmse"]["mean"] * mitsuba["seconds_per_sample"]
+    out = {"scene": str(path), "technique": technique, "max_depth": args.max_depth,
+           "resolution": list(ref.shape[2:0:-1]), "spp": args.spp, "seeds": args.seeds,
+           "ref_spp": args.ref_spp * args.ref_chunks, "mitsuba": mitsuba, "strategies": {}}
     for strategy in args.strategies:
         images, depth_mse, rates = [], [], []
         for seed in range(args.seeds):
@@ -133,12 +153,12 @@ def study(path: pathlib.Path, args) -> dict:
         mj, vj = block_stats(jx)
         mr, vr = block_stats(ref)
         z = (mj - mr) / np.sqrt(vj + vr)
-        relmse = [float(np.mean((im - ref_mean) ** 2 / (ref_mean**2 + 1e-4))) for im in jx]
         depth_mse = np.asarray(depth_mse)
         out["strategies"][strategy] = {
             "image_mean_rel_diff": float(rel.mean()), "image_mean_rel_se": float(sigma),
             "blocks_beyond_4_sigma": int(np.sum(np.abs(z) > 4)), "blocks": int(z.size),
-            "max_block_z": float(np.nanmax(np.abs(z))), "relmse": mean_se(relmse),
+            "max_block_z": float(np.nanmax(np.abs(z))),
+            "relmse": mean_se([relmse(im) for im in jx]),
             "depth_mse": [mean_se(depth_mse[:, v]) for v in range(depth_mse.shape[1])],
             "samples_per_second": mean_se(rates),
             "seconds_per_sample": float(np.median(seconds[strategy])) if seconds[strategy]
@@ -157,6 +177,15 @@ def study(path: pathlib.Path, args) -> dict:
                                       if "inverse_efficiency" in o else None),
                 "depth_mse_equal_spp": [od["mean"] / pd["mean"] if pd["mean"] else None
                                         for od, pd in zip(o["depth_mse"], p["depth_mse"])]}
+    out["over_mitsuba"] = {
+        strategy: {"relmse_equal_spp": o["relmse"]["mean"] / mitsuba["relmse"]["mean"],
+                   "relmse_equal_time": (o["inverse_efficiency"] / mitsuba["inverse_efficiency"]
+                                         if "inverse_efficiency" in o
+                                         and "inverse_efficiency" in mitsuba else None),
+                   "samples_per_second": (mitsuba["seconds_per_sample"] / o["seconds_per_sample"]
+                                          if o["seconds_per_sample"] and
+                                          mitsuba["seconds_per_sample"] else None)}
+        for strategy, o in out["strategies"].items()}
     return out
 
 
