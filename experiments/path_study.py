@@ -14,7 +14,8 @@ conductors of four roughnesses) and `experiments/scenes/room.xml`), the film res
 
 1. References: Mitsuba 3 `path` (`--variant`; scalar_rgb where llvm_ad_rgb cannot run) at
    `--ref-spp` in `--ref-chunks` seeds, for max_depth D and every smaller depth down to 1,
-   so that depth v's reference (the light gathered at vertex v) is `ref(v + 2) - ref(v + 1)`.
+   so that depth v's reference (the light gathered at vertex v) is `ref(v + 2) - ref(v + 1)`;
+   kept in `<out>/references/`, keyed by the resized file's SHA-256, variant, depth and spp.
 2. jaxmis `path` with each strategy at `--spp`, `--seeds` seeds, techniques bsdf + the
    light technique Mitsuba uses (spherical for sphere lights, else area).
 3. Report (`<out>/<scene>/result.json`, atomically): per strategy the image mean's relative
@@ -46,12 +47,14 @@ import time
 
 import mitsuba as mi
 import numpy as np
+from tqdm import tqdm
 
 from jaxmis import io
 from jaxmis.mitsuba import load_scene
 from jaxmis.render.render import RenderConfig, render
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
+MAX_SAMPLES_PER_CALL = 1 << 24  # Mitsuba's wavefront per call (LLVM variant memory)
 sys.path.insert(0, str(ROOT / "tests"))
 from test_mitsuba_render import block_stats  # noqa: E402
 
@@ -75,10 +78,32 @@ def resized(path: pathlib.Path, resolution) -> pathlib.Path:
     return copy
 
 
-def mitsuba_chunks(scene, max_depth: int, spp: int, chunks: int) -> np.ndarray:
+def mitsuba_chunks(scene, max_depth: int, spp: int, chunks: int, seed: int = 1000,
+                   cache: pathlib.Path | None = None) -> np.ndarray:
+    """Mitsuba `path` renders `[chunks, H, W, 3]` (chunk c: seed `seed + c`), each in calls of
+    at most MAX_SAMPLES_PER_CALL samples (its wavefront's memory); kept in `cache` (a file
+    named by the caller's key) when given."""
+    if cache is not None and cache.exists():
+        with np.load(cache) as data:
+            return data["chunks"]
     integrator = mi.load_dict({"type": "path", "max_depth": max_depth})
-    return np.stack([np.array(mi.render(scene, integrator=integrator, spp=spp, seed=1000 + c),
-                              np.float64)[..., :3] for c in range(chunks)])
+    w, h = (int(x) for x in scene.sensors()[0].film().size())
+    per_call = max(1, MAX_SAMPLES_PER_CALL // (w * h))
+    parts = []
+    for c in range(chunks):
+        acc, done = np.zeros((h, w, 3)), 0
+        while done < spp:
+            n = min(per_call, spp - done)
+            img = mi.render(scene, integrator=integrator, spp=n, seed=seed + c + 7919 * done)
+            acc += np.array(img, np.float64)[..., :3] * n
+            done += n
+        parts.append(acc / spp)
+    stack = np.stack(parts)
+    if cache is not None:
+        with io.atomic_path(cache) as tmp:
+            np.savez_compressed(tmp, chunks=stack, spp=spp, max_depth=max_depth,
+                                variant=mi.variant())
+    return stack
 
 
 def mean_se(values) -> dict:
@@ -92,13 +117,16 @@ def study(path: pathlib.Path, args) -> dict:
     try:
         mi_scene = mi.load_file(str(source))
         scene = load_scene(source)
+        digest = io.file_sha256(source)[:12]
     finally:
         if source != path:
             source.unlink()
     lights = [s for s in scene.shapes if s.emitter is not None]
     technique = "spherical" if all(s.sphere is not None for s in lights) else "area"
-    refs = {d: mitsuba_chunks(mi_scene, d, args.ref_spp, args.ref_chunks)
-            for d in range(1, args.max_depth + 1)}
+    refs = {d: mitsuba_chunks(mi_scene, d, args.ref_spp, args.ref_chunks, cache=(
+        args.out / "references"
+        / f"{path.stem}-{digest}-{mi.variant()}-depth{d}-{args.ref_chunks}x{args.ref_spp}.npz"))
+        for d in tqdm(range(1, args.max_depth + 1), desc=f"{path.stem} Mitsuba references")}
     ref = refs[args.max_depth]
     depth_refs = [refs[v + 2].mean(0) - refs[v + 1].mean(0) for v in range(args.max_depth - 1)]
     pixels = ref[0].shape[0] * ref[0].shape[1]
@@ -126,9 +154,7 @@ def study(path: pathlib.Path, args) -> dict:
             st = render(scene, config(strategy), progress=False).stats
             seconds[strategy].append(st["wall_seconds"] / (st["spp"] * pixels))
         mitsuba_timings.append(mitsuba_seconds())
-    mitsuba_images = np.stack([np.array(mi.render(
-        mi_scene, integrator=mi.load_dict({"type": "path", "max_depth": args.max_depth}),
-        spp=args.spp, seed=2000 + s), np.float64)[..., :3] for s in range(args.seeds)])
+    mitsuba_images = mitsuba_chunks(mi_scene, args.max_depth, args.spp, args.seeds, seed=2000)
     mitsuba = {"variant": mi.variant(), "relmse": mean_se([relmse(im) for im in mitsuba_images]),
                "seconds_per_sample": (float(np.median(mitsuba_timings)) if mitsuba_timings
                                       else None)}
