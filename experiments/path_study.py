@@ -2,7 +2,8 @@
 at equal spp and at equal time.
 
     python experiments/path_study.py [SCENE.xml ...] [--max-depth 4] [--spp 64] [--seeds 4]
-        [--ref-spp 4096] [--ref-chunks 4] [--strategies power,optimal] [--resolution WxH]
+        [--ref-spp 4096] [--ref-chunks 4] [--depth-ref-chunks 1] [--strategies power,optimal]
+        [--resolution WxH]
         [--continuation fresh|bsdf] [--variant llvm_ad_rgb] [--timing-rounds 3]
         [--out results/path]
 
@@ -13,7 +14,8 @@ conductors of four roughnesses) and `experiments/scenes/room.xml`), the film res
 (both renderers: the file's film width and height are rewritten):
 
 1. References: Mitsuba 3 `path` (`--variant`; scalar_rgb where llvm_ad_rgb cannot run) at
-   `--ref-spp` in `--ref-chunks` seeds, for max_depth D and every smaller depth down to 1,
+   `--ref-spp` in `--ref-chunks` seeds for max_depth D, and in `--depth-ref-chunks` seeds for
+   every smaller depth down to 1,
    so that depth v's reference (the light gathered at vertex v) is `ref(v + 2) - ref(v + 1)`;
    kept in `<out>/references/`, keyed by the resized file's SHA-256, variant, depth and spp.
 2. jaxmis `path` with each strategy at `--spp`, `--seeds` seeds, techniques bsdf + the
@@ -123,10 +125,12 @@ def study(path: pathlib.Path, args) -> dict:
             source.unlink()
     lights = [s for s in scene.shapes if s.emitter is not None]
     technique = "spherical" if all(s.sphere is not None for s in lights) else "area"
-    refs = {d: mitsuba_chunks(mi_scene, d, args.ref_spp, args.ref_chunks, cache=(
-        args.out / "references"
-        / f"{path.stem}-{digest}-{mi.variant()}-depth{d}-{args.ref_chunks}x{args.ref_spp}.npz"))
-        for d in tqdm(range(1, args.max_depth + 1), desc=f"{path.stem} Mitsuba references")}
+    refs = {}
+    for d in tqdm(range(1, args.max_depth + 1), desc=f"{path.stem} Mitsuba references"):
+        chunks = args.ref_chunks if d == args.max_depth else args.depth_ref_chunks
+        refs[d] = mitsuba_chunks(mi_scene, d, args.ref_spp, chunks, cache=(
+            args.out / "references"
+            / f"{path.stem}-{digest}-{mi.variant()}-depth{d}-{chunks}x{args.ref_spp}.npz"))
     ref = refs[args.max_depth]
     depth_refs = [refs[v + 2].mean(0) - refs[v + 1].mean(0) for v in range(args.max_depth - 1)]
     pixels = ref[0].shape[0] * ref[0].shape[1]
@@ -234,6 +238,10 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=4)
     parser.add_argument("--ref-spp", type=int, default=4096)
     parser.add_argument("--ref-chunks", type=int, default=4)
+    parser.add_argument("--depth-ref-chunks", type=int, default=1,
+                        help="chunks of the shallower max_depth references, which give only "
+                        "the per-depth references (default 1: their noise adds spp/ref_spp "
+                        "to each depth's MSE, alike for every strategy)")
     parser.add_argument("--strategies", type=lambda s: s.split(","),
                         default=["power", "optimal"])
     parser.add_argument("--out", type=pathlib.Path, default=ROOT / "results" / "path")
