@@ -181,6 +181,57 @@ def optimum_lines(results: Path) -> list[str]:
     return lines
 
 
+def film_lines(folder: Path) -> list[str]:
+    """The exact optima of `teaser_optimum.py --film` in `folder` (`optimum-film-*.json`:
+    every pixel, fixed camera; `optimum-jittered-*.json`: a stratified sample of pixels,
+    jittered camera), each against the renders it was compared with."""
+    lines = []
+    for path in sorted(folder.glob("optimum-film-*.json")) + sorted(
+            folder.glob("optimum-jittered-*.json")):
+        d = json.loads(path.read_text())
+        s, exact = d["settings"], d["exact"]
+        seeds = len(exact["shaded"])
+        where = (f"one random pixel of every {d['block']}x{d['block']} block ({d['pixels']} "
+                 f"that see no light; equal weights), its footprint by {d['sub_rays']} "
+                 "jittered-camera rays (the pmf is constant on a pixel: the same formulas "
+                 "with F and R averaged over them)" if "block" in d else
+                 f"every pixel's fixed camera ray (the fixed-camera renders'; {d['pixels']} "
+                 "pixels)")
+        lines += ["", f"### Exact optimum, {'jittered sample' if 'block' in d else 'film'}: "
+                  f"{s['pair']}, {s['training']} training passes, tile {s['tile']}, floor "
+                  f"{s['floor']:g} (`teaser_optimum.py --film`, {path.name})", "",
+                  f"At {where}, quadrature over the lights, the trained pmfs of seeds "
+                  f"0-{seeds - 1}; per-pixel variance at {s['spp']} spp over (value² + "
+                  "0.01), pooled as the relMSE; mean ± se over the pmfs. Shaded: the pixels "
+                  "that see no light (`emitter_pixels`). Renders: their errors ("
+                  + ("against the study's reference, its own error subtracted"
+                     if "block" in d else "against the exact values") + ") at those pixels, "
+                  "per seed." + ("" if "render" in d else " No renders compared."), "",
+                  "| pixels | count | exact power / optimal | balance / optimal | trained "
+                  "alone / optimal | uniform alone / optimal | render power / optimal | "
+                  "optimal render / exact | power render / exact | share of optimal's "
+                  "render error |", "|---|---|---|---|---|---|---|---|---|---|"]
+        for region, rows in exact.items():
+            cells = [fmt(mean_se([r[k] for r in rows]), 3)
+                     if all(math.isfinite(r[k]) for r in rows) else "biased (pmf 0)"
+                     for k in ("power_over_optimal", "balance_over_optimal",
+                               "alone 0_over_optimal", "alone 1_over_optimal")]
+            render = d.get("render", {}).get(region)
+            cells += [fmt(mean_se(render[k]), 3) if render else "" for k in (
+                "power_over_optimal", "optimal_render_over_exact", "power_render_over_exact")]
+            cells.append(f"{render['optimal_relmse_share']:.0%}"
+                         if render and "optimal_relmse_share" in render else "")
+            count = d["set_sizes"].get(region, int(0.01 * d["set_sizes"]["shaded"]))
+            lines.append(f"| {region} | {count} | " + " | ".join(cells) + " |")
+        for name, c in d.get("check", {}).items():
+            if isinstance(c, dict):  # (the others: the sample's size and seed)
+                lines.append(f"- check, {name}: render error / exact variance "
+                             f"{c['ratio']:.3f} over {c['terms']} pixel-seeds, z = "
+                             f"{c['z']:+.2f}" + (" (|z| < 3 expected)." if name.startswith(
+                                 "power") else " (optimal's estimator: its excess)."))
+    return lines
+
+
 def negative_alpha(first: Path) -> dict:
     """Per technique: the share of lit pixels whose α (channel mean) is below 0."""
     _, channels = image_of(first)
@@ -287,7 +338,8 @@ def main():
                  f"{settings['spp']} spp, trained selection {settings['training']} passes, "
                  f"tiles of {settings['tile']}, {settings.get('densities', 'split')} "
                  f"densities{', fixed camera' if settings.get('fixed_camera') else ''}.", "",
-                 *pair_lines(spp, f"{settings['spp']} spp"), "", *table(spp, base)]
+                 *pair_lines(spp, f"{settings['spp']} spp"), "", *table(spp, base),
+                 *film_lines(args.results)]
         jio.write_text(args.results / "report.md", "\n".join(lines))
         return print(args.results / "report.md")
     gain = ratio(spp["power AU"]["relmse"], spp["optimal AU"]["relmse"])
@@ -333,7 +385,8 @@ def main():
               + ", ".join(f"{k} {v:.1%}" for k, v in negative.items()) + ".", "",
               f"## Equal samples ({settings['spp']} spp)", "", *table(spp, "power AU"), "",
               *(["## Equal time", "", *table(time, "power AU"), ""]
-                if "power AU" in time else []), *footprint_lines(footprint)]
+                if "power AU" in time else []), *footprint_lines(footprint),
+              *film_lines(args.results), *(film_lines(fixed) if fixed.is_dir() else [])]
     jio.write_text(args.results / "report.md", "\n".join(lines))
     views = {}
     for name in FLIPBOOK + ("mitsuba",):
