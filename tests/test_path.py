@@ -97,6 +97,37 @@ def test_max_depth_2_is_direct_illumination(scene):
     np.testing.assert_allclose(path.image, direct.image, rtol=2e-6, atol=1e-7)
 
 
+def test_ended_paths_stop_the_loop_and_live_ones_are_compacted(scene, monkeypatch):
+    """At a finite max_depth far beyond where Russian roulette ends every path, the loop
+    stops when the tile's paths have ended, and the live paths gathered into smaller
+    batches give the image and per-depth layers of the uncompacted render (the same random
+    numbers per sample, the power heuristic weighing the same pdfs), which is the
+    closed form."""
+    from jaxmis.render import path
+
+    config = dataclasses.replace(BASE, max_depth=40)
+    compactions = []
+    compact = path._compact
+
+    def counted(alive, paths, *, size):
+        compactions.append(size)
+        return compact(alive, paths, size=size)
+
+    monkeypatch.setattr(path, "_compact", counted)
+    compacted = render(scene, config, progress=False)
+    monkeypatch.setattr(path, "COMPACT_MIN", 1 << 30)
+    batch = len(compactions)
+    whole = render(scene, config, progress=False)
+    assert batch > 0 and len(compactions) == batch, compactions
+    for r in (compacted, whole):
+        assert r.stats["deepest_vertex"] < 39
+    within(compacted.image.mean(-1), closed_form(40), "compacted image")
+    for name in ("depth5", "depth7", "tail", "nonfinite"):
+        np.testing.assert_allclose(compacted.layers[name], whole.layers[name], rtol=1e-6,
+                                   atol=1e-9, err_msg=name)
+    np.testing.assert_allclose(compacted.image, whole.image, rtol=1e-6)
+
+
 def test_closed_form_bound_rejects_a_half_percent_bias(scene):
     """The furnace bound is not vacuous: the power heuristic's image scaled by 1 +- 0.5 %
     fails it."""

@@ -48,7 +48,11 @@ $q = \min(\max_c \tau_c, 0.95)$ and $\tau$ is divided by $q$.
 paths end by Russian roulette). Vertices past `DEPTH_STATES` use the balance heuristic,
 accumulated into one image (`tail` in the sidecar). Each bounce traces every ray once: the
 technique rays and the continuation ray of every sample in one intersection call (in the
-kernel for small scenes, else Embree plus in-kernel spheres).
+kernel for small scenes, else Embree plus in-kernel spheres). A tile's loop stops when all
+its paths have ended, and once at most a quarter of them go on, the live paths are gathered
+into a smaller batch (a power of two, at least `COMPACT_MIN`; their samples are scattered
+back by slot), so that a long tail of few paths (Russian roulette past `rr_depth`) costs
+what those paths cost: the same random numbers per sample, the same image.
 """
 
 from __future__ import annotations
@@ -101,6 +105,8 @@ DEPTH_STATES = 8
 #: that do not decay (albedo 1) would never end.
 MAX_BOUNCES = 1024
 RR_MAX = 0.95  # Mitsuba's cap on the survival probability
+#: the smallest batch the live paths are gathered into (fewer: the batch's fixed cost)
+COMPACT_MIN = 1024
 #: random dimensions per vertex past the technique slots: the continuation (3) and the
 #: Russian roulette (1)
 EXTRA_DIMS = RANDOMS_PER_SLOT + 1
@@ -158,25 +164,23 @@ def _camera(cam, seed, pass0, pixels, *, st: Static):
 
 
 @functools.partial(jax.jit, static_argnames=("st", "dtype"))
-def _randoms(key, pass0, pixels, *, st: Static, dtype):
-    """Vertex random numbers keyed by `key` (`depth_seed`): the technique slots', then
-    `EXTRA_DIMS` more."""
-    return rng.uniforms(key, _sample_passes(pass0, pixels, 1, st.npasses),
-                        _sample_pixels(pixels, 1, st.npasses),
+def _randoms(key, sample_pass, sample_pixel, *, st: Static, dtype):
+    """Vertex random numbers keyed by `key` (`depth_seed`) of the samples of passes
+    `sample_pass` and pixels `sample_pixel`: the technique slots', then `EXTRA_DIMS` more."""
+    return rng.uniforms(key, sample_pass, sample_pixel,
                         RANDOMS_PER_SLOT * len(st.techniques) + EXTRA_DIMS, dtype)
 
 
 @functools.partial(jax.jit, static_argnames=("st", "reuse"))
-def _vertex(arrays, o, d, prim, t, u_slots, u_extra, pixels, *, st: Static,
+def _vertex(arrays, o, d, prim, t, u_slots, u_extra, pixel, *, st: Static,
             reuse: int | None):
     """Shading at the hits of rays `(o, d)`: `(sh, rays, weight, u_rr)`, the technique rays
     (`(origin, direction, tmax)` each) and, for a fresh continuation (`reuse` None), its ray
     last, the continuation's BSDF weight `f_r |cos| / p` (`RGB`, zero where it fails) and
     the roulette's number. `reuse`: the BSDF slot whose sample continues the path.
     `u_slots`: the technique samples' random numbers, `u_extra` the continuation's and the
-    roulette's."""
+    roulette's; `pixel`: each sample's pixel."""
     tech = st.techniques
-    pixel = _sample_pixels(pixels, 1, st.npasses)
     sh = shade(arrays, tech, o, d, prim, u_slots, pixel, t, st.split_materials, st.densities)
     rays = rays_of(sh, tech, st.eps, st.densities)
     frame = frame_from_normal(sh.n)
@@ -248,17 +252,37 @@ def _evaluate_vertex(arrays, sh, t, prim, *, st: Static):
                     st.eps, tuple(t[s] for s in range(slots)), st.densities)
 
 
-@functools.partial(jax.jit, static_argnames=("st", "tail"))
-def _weigh(parts, throughput, *, st: Static, tail: bool):
+@functools.partial(jax.jit, static_argnames=("st", "tail", "size"))
+def _weigh(parts, throughput, slot, *, st: Static, tail: bool, size: int):
     """The vertex's samples with the throughput folded in: `(f, pdfs, bad)`, `f` and `pdfs`
     stacked by pass (`[T, P, S, ...]`), `bad` `[K, S]`; with `tail`, `f` is the
-    balance-heuristic estimate `[K, 3]` and `pdfs` None."""
+    balance-heuristic estimate `[K, 3]` and `pdfs` None. `slot` (None: the paths are the
+    tile's `size` samples in order): each path's sample, where its values go (the rest 0)."""
     ev = stack_evaluation(parts, st.densities)
     f = ev.f * jnp.stack(throughput, -1)[:, None, :]
+    pdfs, bad = ev.pdfs, ev.bad
     if tail:
-        return jnp.sum(f / jnp.sum(ev.pdfs, -1, keepdims=True), 1), None, ev.bad
+        f, pdfs = jnp.sum(f / jnp.sum(pdfs, -1, keepdims=True), 1), None
+    if slot is not None:
+        f, pdfs, bad = (None if a is None else _scatter(a, slot, size=size)
+                        for a in (f, pdfs, bad))
+    if tail:
+        return f, None, bad
     t = st.npasses
-    return f.reshape(t, -1, *f.shape[1:]), ev.pdfs.reshape(t, -1, *ev.pdfs.shape[1:]), ev.bad
+    return f.reshape(t, -1, *f.shape[1:]), pdfs.reshape(t, -1, *pdfs.shape[1:]), bad
+
+
+def _scatter(a, slot, *, size: int):
+    """`a`'s rows at rows `slot` of `size` zero rows (a slot out of range: dropped)."""
+    return jnp.zeros((size,) + a.shape[1:], a.dtype).at[slot].set(a, mode="drop")
+
+
+@functools.partial(jax.jit, static_argnames="size")
+def _compact(alive, paths, *, size: int):
+    """The live paths of `paths` (a pytree of `[K, ...]` arrays) gathered into `size`
+    rows, live first, and which rows are live paths."""
+    rows = jnp.nonzero(alive, size=size, fill_value=0)[0]
+    return jax.tree.map(lambda a: a[rows], paths), jnp.arange(size) < jnp.sum(alive)
 
 
 @functools.partial(jax.jit, static_argnames="roulette")
@@ -389,6 +413,7 @@ def render_path(scene, config, *, progress: bool = True, max_depth: int, rr_dept
     rows = [jnp.asarray(np.minimum(np.arange(t * tile, (t + 1) * tile), num_pixels - 1),
                         jnp.int32) for t in range(n_tiles)]
     timing = {"embree": 0.0, "jax": 0.0, "strategy": 0.0, "checkpoint": 0.0}
+    deepest = [0]  # the most vertices any item's paths reached
 
     def item(pixels, pass0):
         """One tile's `npasses` passes: yields `(vertex, samples)` per vertex, then the
@@ -400,29 +425,45 @@ def render_path(scene, config, *, progress: bool = True, max_depth: int, rr_dept
         k = o.x.shape[0]
         throughput = V.RGB(*(jnp.ones(k, dtype),) * 3)
         alive = prim >= 0
+        # each path's sample: its pass and pixel, and its slot once compacted
+        sample_pass = _sample_passes(pass0, pixels, 1, st.npasses)
+        sample_pixel = _sample_pixels(pixels, 1, st.npasses)
+        slot = None
         v = 0
         emission = None
         while vertices is None or v < max(vertices, 1):
-            u = _randoms(key(v), pass0, pixels, st=st, dtype=np.dtype(dtype))
+            u = _randoms(key(v), sample_pass, sample_pixel, st=st, dtype=np.dtype(dtype))
             slots = len(u) - EXTRA_DIMS
             sh, rays, weight, u_rr = _vertex(arrays, o, d, prim, t,
-                                             u0 if v == 0 else u[:slots], u[slots:], pixels,
-                                             st=st, reuse=reuse)
+                                             u0 if v == 0 else u[:slots], u[slots:],
+                                             sample_pixel, st=st, reuse=reuse)
             if v == 0:
                 emission = jnp.stack(sh.emission, -1)
             if vertices == 0:  # max_depth 1: the emitters seen directly
                 break
             hits_t, hits_prim = _hits(prepared, arrays, rays, st, timing)
             parts = _evaluate_vertex(arrays, sh, hits_t, hits_prim, st=st)
-            yield v, _weigh(parts, throughput, st=st, tail=v >= states)
+            yield v, _weigh(parts, throughput, slot, st=st, tail=v >= states, size=k)
             cont = len(rays) - 1 if reuse is None else reuse
             throughput, alive = _continue(throughput, alive, weight, u_rr, hits_prim[cont],
                                           roulette=v + 1 >= rr_depth)
             o, d = rays[cont][0], rays[cont][1]
             t, prim = hits_t[cont], jnp.where(alive, hits_prim[cont], -1)
             v += 1
-            if vertices is None and not bool(jnp.any(alive)):
+            deepest[0] = max(deepest[0], v)
+            live = int(jnp.sum(alive))
+            if live == 0:  # the later vertices would add exact zeros
                 break
+            batch = alive.shape[0]
+            if 4 * live <= batch and batch > COMPACT_MIN:
+                paths = (o, d, t, prim, throughput, sample_pass, sample_pixel,
+                         jnp.arange(k, dtype=jnp.int32) if slot is None else slot)
+                paths, alive = _compact(alive, paths,
+                                        size=max(COMPACT_MIN, 1 << (live - 1).bit_length()))
+                o, d, t, prim, throughput, sample_pass, sample_pixel, slot = paths
+                prim = jnp.where(alive, prim, -1)
+                throughput = V.RGB(*(jnp.where(alive, c, 0.0) for c in throughput))
+                slot = jnp.where(alive, slot, k)  # the padding's samples are dropped
             if v > MAX_BOUNCES:
                 raise ValueError(f"max_depth: paths went on past {MAX_BOUNCES} bounces "
                                  "(throughput not decaying: albedo 1?); give a finite "
@@ -483,6 +524,7 @@ def render_path(scene, config, *, progress: bool = True, max_depth: int, rr_dept
     jax.block_until_ready(finalize(warm))
     finalize_seconds = (time.perf_counter() - s0) * n_tiles
     timing = {k: 0.0 for k in timing}
+    deepest[0] = 0
     passes = start_passes
     start = last_write = time.perf_counter()
 
@@ -574,7 +616,7 @@ def render_path(scene, config, *, progress: bool = True, max_depth: int, rr_dept
         "resolution": [cam.width, cam.height], "integrator": "path",
         "max_depth": max_depth, "rr_depth": rr_depth, "depth_states": states,
         "optimal_depth": config.optimal_depth, "continuation": continuation,
-        "depths": depths,
+        "depths": depths, "deepest_vertex": deepest[0],
         "emission_share": float(emission.mean()) / mean if mean else 0.0,
         "tail_share": float(tail.mean()) / mean if mean else 0.0,
         "wall_seconds": wall,
