@@ -3,15 +3,16 @@ on a small film that sees only the ceiling's front edge.
 
     python experiments/ceiling_strip.py [FILE] [--depths 3,4,5,6] [--spp 1024] [--rounds 4]
         [--ref-spp 4096] [--ref-chunks 4] [--continuation bsdf] [--intersect auto]
-        [--variant NAME] [--out results/ceiling_strip] [--rescore]
+        [--seed 0] [--variant NAME] [--out results/ceiling_strip] [--rescore]
 
 FILE (default mitsuba-data's `scenes/cbox/cbox-rgb.xml`) is copied with its sensor replaced by
 a camera under the ceiling looking straight up (film 96 x 32, box filter): rows are the
 ceiling's depth z (2 units a row, z 0-64 from the open front), columns its x (182-374, the
 middle of the strip). Both renderers render that copy at every max_depth d of `--depths`
-(Mitsuba: `path` with the file's BSDFs and light, chunk c seeded 10000 + c at every depth, so
-that d and d - 1 share their random numbers and their difference, depth d - 2's contribution,
-has little variance; jaxmis: power, bsdf + area, `--layers`, its `depth<v>` contributions).
+(Mitsuba: `path` with the file's BSDFs and light, chunk c seeded 10000 + seed + c at every
+depth, so that d and d - 1 share their random numbers and their difference, depth d - 2's
+contribution, has little variance; jaxmis: power, bsdf + area, `--layers`, its `depth<v>`
+contributions, round r seeded seed + r).
 Prints per depth and per band of rows the relative difference jaxmis - Mitsuba (± se pooled
 over the band's pixels) and the ratio of the two renderers' per-sample variances. Writes
 `<out>/result.json` and `<out>/renders.npz` atomically; `--rescore` recomputes the numbers
@@ -72,24 +73,25 @@ def strip_scene(source: Path, max_depth: int, target: Path, edit=None) -> Path:
     return target
 
 
-def mitsuba_depths(mi, files: dict, spp: int, chunks: int) -> dict:
-    """`{d: [chunks, H, W, 3]}`, chunk c seeded alike at every depth."""
+def mitsuba_depths(mi, files: dict, spp: int, chunks: int, seed: int) -> dict:
+    """`{d: [chunks, H, W, 3]}`, chunk c seeded alike (10000 + seed + c) at every depth."""
     out = {}
     for d, path in files.items():
         with contextlib.redirect_stdout(stdio.StringIO()):
             scene = mi.load_file(str(path))
-        out[d] = np.stack([np.array(mi.render(scene, spp=spp, seed=10_000 + c),
+        out[d] = np.stack([np.array(mi.render(scene, spp=spp, seed=10_000 + seed + c),
                                     np.float64)[..., :3] for c in range(chunks)])
     return out
 
 
 def jaxmis_layers(path: Path, spp: int, rounds: int, continuation: str,
-                  intersect: str) -> dict:
-    """`{name: [rounds, H, W, 3]}`: the image and its `emission`, `depth<v>` layers."""
+                  intersect: str, seed: int) -> dict:
+    """`{name: [rounds, H, W, 3]}`: the image and its `emission`, `depth<v>` layers; round
+    r seeded `seed + r`."""
     scene = load_scene(path)
     out: dict[str, list] = {}
     for r in range(rounds):
-        res = render(scene, RenderConfig(spp=spp, seed=r, strategy="power",
+        res = render(scene, RenderConfig(spp=spp, seed=seed + r, strategy="power",
                                          techniques=("bsdf", "area"), layers=True,
                                          continuation=continuation, intersect=intersect),
                      progress=False)
@@ -140,6 +142,8 @@ def main(argv=None) -> int:
     ap.add_argument("--ref-chunks", type=int, default=4)
     ap.add_argument("--continuation", default="bsdf", choices=["bsdf", "fresh"])
     ap.add_argument("--intersect", default="auto", choices=["auto", "kernel", "embree"])
+    ap.add_argument("--seed", type=int, default=0,
+                    help="jaxmis round r: seed + r; Mitsuba chunk c: 10000 + seed + c")
     ap.add_argument("--variant", default="auto")
     ap.add_argument("--out", type=Path, default=Path("results/ceiling_strip"))
     ap.add_argument("--rescore", action="store_true",
@@ -161,16 +165,16 @@ def main(argv=None) -> int:
         with tempfile.TemporaryDirectory() as tmp:
             need = sorted(set(depths) | {d - 1 for d in depths})
             files = {d: strip_scene(args.file, d, Path(tmp) / f"strip-{d}.xml") for d in need}
-            ref = mitsuba_depths(mi, files, args.ref_spp, args.ref_chunks)
+            ref = mitsuba_depths(mi, files, args.ref_spp, args.ref_chunks, args.seed)
             jx = {d: jaxmis_layers(files[d], args.spp, args.rounds, args.continuation,
-                                   args.intersect) for d in depths}
+                                   args.intersect, args.seed) for d in depths}
     rows = compare_depths(jx, ref, depths)
     for d in depths:  # per-sample variances: the same estimator should give the same
         ratio = (jx[d]["image"].var(0, ddof=1).mean() * args.spp
                  / (ref[d].var(0, ddof=1).mean() * args.ref_spp))
         print(f"md {d}: per-sample variance jaxmis / Mitsuba {ratio:.3f}")
         rows.append({"max_depth": d, "what": "variance_ratio", "value": float(ratio)})
-    meta = io.run_metadata(seed=0, config={k: str(v) for k, v in vars(args).items()}
+    meta = io.run_metadata(seed=args.seed, config={k: str(v) for k, v in vars(args).items()}
                            | {"variant": variant})
     io.write_json(args.out / "result.json", {**meta, "bands": BANDS, "rows": rows})
     if not args.rescore:
