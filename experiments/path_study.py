@@ -151,6 +151,25 @@ def study(path: pathlib.Path, args) -> dict:
     def relmse(image) -> float:
         return float(np.mean((image - ref_mean) ** 2 / (ref_mean**2 + 1e-4)))
 
+    mr, vr = block_stats(ref)
+
+    def against_reference(images: np.ndarray) -> dict:
+        """Image mean and 8x8 blocks of `images` [seeds, H, W, 3] against the reference."""
+        rel = (images.mean((1, 2, 3)) - ref_mean.mean()) / ref_mean.mean()
+        sigma = np.sqrt(images.mean((1, 2, 3)).var(ddof=1) / len(images)
+                        + ref.mean((1, 2, 3)).var(ddof=1) / len(ref)) / ref_mean.mean()
+        mj, vj = block_stats(images)
+        with np.errstate(invalid="ignore", divide="ignore"):  # black blocks: 0 / 0
+            z = np.nan_to_num((mj - mr) / np.sqrt(vj + vr))
+        worst = np.argsort(-np.abs(z), axis=None)[:3]
+        return {"image_mean_rel_diff": float(rel.mean()), "image_mean_rel_se": float(sigma),
+                "blocks_beyond_4_sigma": int(np.sum(np.abs(z) > 4)), "blocks": int(z.size),
+                "max_block_z": float(np.abs(z).max()),
+                "worst_blocks": [{"block_row_col_channel": [int(i) for i in
+                                                            np.unravel_index(k, z.shape)],
+                                  "z": float(z.flat[k])} for k in worst],
+                "relmse": mean_se([relmse(im) for im in images])}
+
     seconds = {strategy: [] for strategy in args.strategies}
     mitsuba_timings = []
     for _ in range(args.timing_rounds):  # alternating, so that load changes hit all alike
@@ -159,7 +178,8 @@ def study(path: pathlib.Path, args) -> dict:
             seconds[strategy].append(st["wall_seconds"] / (st["spp"] * pixels))
         mitsuba_timings.append(mitsuba_seconds())
     mitsuba_images = mitsuba_chunks(mi_scene, args.max_depth, args.spp, args.seeds, seed=2000)
-    mitsuba = {"variant": mi.variant(), "relmse": mean_se([relmse(im) for im in mitsuba_images]),
+    # Mitsuba's own seeds through the same test: the block statistic's false alarms
+    mitsuba = {"variant": mi.variant(), **against_reference(mitsuba_images),
                "seconds_per_sample": (float(np.median(mitsuba_timings)) if mitsuba_timings
                                       else None)}
     if mitsuba["seconds_per_sample"] is not None:
@@ -168,6 +188,7 @@ def study(path: pathlib.Path, args) -> dict:
     out = {"scene": str(path), "technique": technique, "max_depth": args.max_depth,
            "resolution": list(ref.shape[2:0:-1]), "spp": args.spp, "seeds": args.seeds,
            "ref_spp": args.ref_spp * args.ref_chunks, "mitsuba": mitsuba, "strategies": {}}
+    saved = {"reference": ref_mean.astype(np.float32), "mitsuba": mitsuba_images.astype(np.float32)}
     for strategy in args.strategies:
         images, depth_mse, rates = [], [], []
         for seed in range(args.seeds):
@@ -177,18 +198,10 @@ def study(path: pathlib.Path, args) -> dict:
                               for v in range(len(depth_refs))])
             rates.append(r.stats["samples_per_second"])
         jx = np.stack(images)
-        rel = (jx.mean((1, 2, 3)) - ref_mean.mean()) / ref_mean.mean()
-        sigma = np.sqrt(jx.mean((1, 2, 3)).var(ddof=1) / len(jx)
-                        + ref.mean((1, 2, 3)).var(ddof=1) / len(ref)) / ref_mean.mean()
-        mj, vj = block_stats(jx)
-        mr, vr = block_stats(ref)
-        z = (mj - mr) / np.sqrt(vj + vr)
+        saved[strategy] = jx.astype(np.float32)
         depth_mse = np.asarray(depth_mse)
         out["strategies"][strategy] = {
-            "image_mean_rel_diff": float(rel.mean()), "image_mean_rel_se": float(sigma),
-            "blocks_beyond_4_sigma": int(np.sum(np.abs(z) > 4)), "blocks": int(z.size),
-            "max_block_z": float(np.nanmax(np.abs(z))),
-            "relmse": mean_se([relmse(im) for im in jx]),
+            **against_reference(jx),
             "depth_mse": [mean_se(depth_mse[:, v]) for v in range(depth_mse.shape[1])],
             "samples_per_second": mean_se(rates),
             "seconds_per_sample": float(np.median(seconds[strategy])) if seconds[strategy]
@@ -216,6 +229,8 @@ def study(path: pathlib.Path, args) -> dict:
                                           if o["seconds_per_sample"] and
                                           mitsuba["seconds_per_sample"] else None)}
         for strategy, o in out["strategies"].items()}
+    with io.atomic_path(args.out / path.stem / "images.npz") as tmp:
+        np.savez_compressed(tmp, **saved)
     return out
 
 
