@@ -68,6 +68,8 @@ from jaxmis.render.selection import LUMINANCE, train_selection
 ROOT = Path(__file__).resolve().parents[1]
 NODES = 24  # Gauss-Legendre nodes per side of each light
 SUB = 4  # camera rays per side of a pixel's footprint (`jittered_sample`)
+CHECK_SEED = 3  # draws `film`'s check pixels
+SAMPLE_SEED = 4  # draws `jittered_sample`'s pixels
 EPS = 1e-2  # the relMSE's (teaser_report.py, paper_report.py)
 GRID_TRAINING = (8, 32, 128)
 GRID_TILES = (1, 4, 8, 16)
@@ -484,7 +486,7 @@ def film(scene, args, settings) -> dict:
     worst = {"by the renders' power error": np.argsort(-power_map)[:int(0.01 * shaded.sum())],
              "by power's exact variance": np.argsort(-np.where(
                  shaded, expected["power"].mean(0), -np.inf))[:int(0.01 * shaded.sum())]}
-    rng = np.random.default_rng(3)
+    rng = np.random.default_rng(CHECK_SEED)
     lit = np.nonzero(shaded & (data["F"].sum((1, 2)) > 0))[0]
     sample = rng.choice(lit, args.check_pixels, replace=False)
     regions = {**sets, **{f"worst 1 % {k}": np.isin(np.arange(width * height), v)
@@ -505,7 +507,7 @@ def film(scene, args, settings) -> dict:
                    e[where].sum() / e[shaded].sum() for e in errors["optimal"]]))}
         for name, where in regions.items()}
     record["check"] = {
-        "pixels": int(args.check_pixels), "seed": 3,
+        "pixels": int(args.check_pixels), "seed": CHECK_SEED,
         **{f"{m} at {args.check_pixels} random lit pixels": agreement(
             errors[m][:, sample], expected[m][:, sample]) for m in errors},
         **{f"{m} at every pixel": agreement(errors[m], expected[m]) for m in errors}}
@@ -523,7 +525,7 @@ def jittered_sample(scene, args, settings) -> dict:
     its reference (its own error subtracted) at the same pixels."""
     width, height = scene.sensor.width, scene.sensor.height
     block = args.sample_block
-    rng = np.random.default_rng(4)
+    rng = np.random.default_rng(SAMPLE_SEED)
     rows, cols = np.meshgrid(np.arange(0, height, block), np.arange(0, width, block),
                              indexing="ij")
     pixels = ((rows.ravel() + rng.integers(0, block, rows.size)) * width
@@ -614,6 +616,8 @@ def main():
             record = jittered_sample(scene, args, settings)
         else:
             record = film(scene, args, settings)
+        record["run"] = jio.run_metadata(seed=SAMPLE_SEED if args.sample_block else CHECK_SEED,
+                                         config=settings | {"pmf_seeds": list(range(args.seeds))})
         jio.write_json(args.out / name, record)
         return print(args.out / name)
     points = lit_points(scene, prepare(scene, RenderConfig(

@@ -5,7 +5,9 @@ spread of its chunks, subtracted; as `paper_report.py`), mean ± standard error 
 seeds, at equal samples and (if `teaser_study.py --step equal-time` ran) at equal time, the
 ratios of the done-criteria (per-seed ratios and delta-method standard errors), the share of
 pixels whose optimal α of a technique is negative, and the exact optima of
-`teaser_optimum.py` (`optimum.json`, `optimum-grid.json`) if present; and
+`teaser_optimum.py` (`optimum.json`, `optimum-grid.json`; `--film`'s `optimum-film-*.json`
+and `optimum-jittered-*.json` here and in the `<results>-fixed-camera` sibling, each with
+its renders) if present; and
 `<results>/teaser.html`, a flip-book (`flipbook.py`) of the seed-0 images with their error
 maps and α / weight layers.
 
