@@ -34,6 +34,10 @@ from test_mitsuba_render import assert_blocks_match, mean_sigma
 RHO, LE = 0.5, 1.0
 BASE = RenderConfig(techniques=("bsdf", "area"), spp=64, seed=3, integrator="path",
                     layers=True)
+#: the teaser's trained selection next to a uniform partner, floor 0 and floor 0.1 (light
+#: selection 'trained'): the same technique slots, hence the same compiled kernels
+TRAINED_PAIRS = {"techniques": ("bsdf", "area@trained", "area@uniform"), "selection_floor": 0.0}
+TRAINED_FLOOR = TRAINED_PAIRS | {"light_selection": "trained", "selection_floor": 0.1}
 
 
 def closed_form(max_depth: int) -> float:
@@ -86,13 +90,36 @@ def test_furnace_matches_closed_form_per_depth(scene, strategy, max_depth, conti
         assert "depth0.alpha" in r.layers and "depth2.status" in r.layers
 
 
+@pytest.mark.parametrize("strategy,selection", [
+    ("power", TRAINED_PAIRS), ("optimal", TRAINED_PAIRS), ("power", TRAINED_FLOOR),
+    ("optimal", TRAINED_FLOOR)], ids=["power-pairs", "optimal-pairs", "power-floor",
+                                      "optimal-floor"])
+def test_trained_selection_matches_closed_form(scene, strategy, selection, tmp_path):
+    """Trained light selection with integrator 'path' (every vertex takes its pixel's pmf,
+    trained at the primary vertex as `direct`'s): every depth's closed form within 4
+    standard errors. The pmf is reproducible from the seed: a checkpoint resumes (its key
+    holds the pmf's digest) to the same image."""
+    config = dataclasses.replace(BASE, strategy=strategy, max_depth=4, **selection)
+    ck = tmp_path / "ck.npz" if strategy == "power" else None
+    r = render(scene, config, progress=False, checkpoint=ck)
+    assert r.stats["selection_training"]["floor"] == selection["selection_floor"]
+    within(r.image.mean(-1), closed_form(4), f"{strategy} trained image")
+    for v in range(3):
+        within(r.layers[f"depth{v}"].mean(-1), LE * RHO ** (v + 1), f"{strategy} depth {v}")
+    if ck is not None:
+        resumed = render(scene, config, progress=False, resume=ck)
+        assert resumed.stats["resumed_from_spp"] == 64
+        np.testing.assert_array_equal(resumed.image, r.image)
+
+
 def test_max_depth_2_is_direct_illumination(scene):
     """The path integrator's vertex 0 takes the pass's own samples: max_depth 2 gives the
-    direct integrator's image (the same numbers, not only the same expectation), and the
+    direct integrator's image (the same numbers, not only the same expectation), with a
+    uniform light technique and a trained one (the same pmf: the same training), and the
     file-less default integrator is 'direct'."""
-    path = render(scene, dataclasses.replace(BASE, max_depth=2, layers=False), progress=False)
-    direct = render(scene, dataclasses.replace(BASE, integrator=None, layers=False),
-                    progress=False)
+    config = dataclasses.replace(BASE, layers=False, **TRAINED_PAIRS)
+    path = render(scene, dataclasses.replace(config, max_depth=2), progress=False)
+    direct = render(scene, dataclasses.replace(config, integrator=None), progress=False)
     assert (direct.stats["integrator"], path.stats["integrator"]) == ("direct", "path")
     np.testing.assert_allclose(path.image, direct.image, rtol=2e-6, atol=1e-7)
 
@@ -102,10 +129,11 @@ def test_ended_paths_stop_the_loop_and_live_ones_are_compacted(scene, monkeypatc
     stops when the tile's paths have ended, and the live paths gathered into smaller
     batches give the image and per-depth layers of the uncompacted render (the same random
     numbers per sample, the power heuristic weighing the same pdfs), which is the
-    closed form."""
+    closed form. With a trained selection (a pmf per pixel): the gathered paths carry
+    their pixels to the pmf lookups."""
     from jaxmis.render import path
 
-    config = dataclasses.replace(BASE, max_depth=40)
+    config = dataclasses.replace(BASE, max_depth=40, **TRAINED_PAIRS)
     compactions = []
     compact = path._compact
 
@@ -149,7 +177,6 @@ def test_closed_form_bound_rejects_a_half_percent_bias(scene):
     ({"optimal_depth": 1}, "optimal_depth: applies to the strategies that weigh by alpha"),
     ({"continuation": "bsdf", "techniques": ("area",), "strategy": "single"},
      "continuation: 'bsdf' continues paths along the BSDF technique's sample"),
-    ({"light_selection": "trained"}, "trained light selection not supported yet"),
     ({"visibility": False}, "--no-visibility not supported yet"),
 ])
 def test_unsupported_options_are_refused(scene, change, message):

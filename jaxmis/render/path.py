@@ -53,6 +53,11 @@ its paths have ended, and once at most a quarter of them go on, the live paths a
 into a smaller batch (a power of two, at least `COMPACT_MIN`; their samples are scattered
 back by slot), so that a long tail of few paths (Russian roulette past `rr_depth`) costs
 what those paths cost: the same random numbers per sample, the same image.
+
+A trained light selection is `direct`'s (`selection.train_selection`, at the primary
+vertex, from the same seed); every vertex of a pixel's paths selects with that pixel's pmf
+(the samples carry their pixel through compaction): a valid technique at every depth where
+the pmf is positive or has a uniform or power partner, though trained for vertex 0 only.
 """
 
 from __future__ import annotations
@@ -323,12 +328,8 @@ def check_path_config(config, scene) -> None:
     unsupported = {
         "devices": config.devices != 1,
         "visibility": not config.visibility,
-        "light_selection": (config.light_selection == "trained"
-                            or any(t.endswith("@trained") for t in config.techniques)),
     }
-    what = {"devices": "devices > 1",
-            "visibility": "--no-visibility",
-            "light_selection": "trained light selection"}
+    what = {"devices": "devices > 1", "visibility": "--no-visibility"}
     for name, bad in unsupported.items():
         if bad:
             raise ValueError(f"{name}: {what[name]} not supported yet with integrator 'path' "
@@ -364,6 +365,7 @@ def render_path(scene, config, *, progress: bool = True, max_depth: int, rr_dept
     strategy layers are prefixed `depth<v>.`. Time budgets, `checkpoint` and `resume` work
     as for `render.render`'s direct integrator (the checkpoint holds every depth's state)."""
     from .render import TIMING_NOTE, RenderResult, _check_memory, _status_counts, budget_spent
+    from .selection import check_trainable, train_selection
 
     check_path_config(config, scene)
     budget = config.time_budget
@@ -387,10 +389,22 @@ def render_path(scene, config, *, progress: bool = True, max_depth: int, rr_dept
                                            else "fresh")
     reuse = tech.names.index(BSDF) if continuation == "bsdf" else None
     num_pixels = cam.num_pixels
+    trained = "trained" in tech.pmfs
+    if trained or config.light_selection == "trained":
+        check_trainable(prepared)
     _check_memory(num_pixels, strategies[0] if strategies else strategy, counts,
-                  config.layers, dtype,
+                  config.layers, dtype, len(tech.light_kinds) if trained else 0,
                   extra_per_pixel=path_state_bytes(1, strategies[1:], counts, config.layers,
                                                    dtype))
+    arrays, training = prepared.arrays, None
+    if trained:  # as `direct`'s (the same pmf): every vertex takes its pixel's pmf
+        training = train_selection(prepared, passes=config.selection_training,
+                                   tile=config.selection_tile, floor=config.selection_floor,
+                                   seed=config.seed, chunk_pixels=config.tile_pixels)
+        pmf = jnp.asarray(training.pmf, dtype)
+        arrays = arrays._replace(selection=tuple(
+            pmf if kind == "trained" else p for kind, p in zip(tech.pmfs, arrays.selection)))
+    training_seconds = training.stats["seconds"] if trained else 0.0
     tile = min(config.tile_pixels, num_pixels)
     n_tiles = -(-num_pixels // tile)
     npasses = max(1, min(config.tile_pixels // tile, MAX_PASSES_PER_CALL,
@@ -400,7 +414,6 @@ def render_path(scene, config, *, progress: bool = True, max_depth: int, rr_dept
     st = Static(tech, prepared.tracer.epsilon, cam.width, cam.height, npasses, 1,
                 prepared.camera_jitter, True, prepared.triangles, None,
                 prepared.split_materials, prepared.densities)
-    arrays = prepared.arrays
     seed = jnp.asarray(rng.seed_word(config.seed))
     cam_params = cam.kernel_params(dtype)
     keys = {}
@@ -520,6 +533,8 @@ def render_path(scene, config, *, progress: bool = True, max_depth: int, rr_dept
     warm = add(zero_tile(), rows[0], jnp.int32(2**31 - 1 - npasses), npasses)
     jax.block_until_ready(finalize(warm))
     compile_seconds = time.perf_counter() - compile_start
+    if trained:
+        compile_seconds += training.stats["compile_seconds"]
     s0 = time.perf_counter()
     jax.block_until_ready(finalize(warm))
     finalize_seconds = (time.perf_counter() - s0) * n_tiles
@@ -543,7 +558,7 @@ def render_path(scene, config, *, progress: bool = True, max_depth: int, rr_dept
                         break
                     count = min(npasses, spp - passes)
                 elif budget_spent(strategy, passes, time.perf_counter() - start
-                                  + finalize_seconds, budget):
+                                  + training_seconds + finalize_seconds, budget):
                     break
                 else:
                     count = npasses
@@ -577,6 +592,7 @@ def render_path(scene, config, *, progress: bool = True, max_depth: int, rr_dept
     timing["strategy"] += time.perf_counter() - s0
     wall = time.perf_counter() - start
     timing["jax"] = wall - timing["embree"] - timing["strategy"] - timing["checkpoint"]
+    wall += training_seconds  # as `direct`'s: the training passes are the render's time
 
     def whole(parts):  # tiles -> the film's pixels
         return np.concatenate(parts)[:num_pixels]
@@ -635,6 +651,8 @@ def render_path(scene, config, *, progress: bool = True, max_depth: int, rr_dept
     status = [d["solve_status"] for d in depths if "solve_status" in d]
     if status:
         stats["solve_status"] = {s.name: sum(c[s.name] for c in status) for s in SolveStatus}
+    if trained:
+        stats["selection_training"] = training.stats
     if resume is not None:
         stats["resumed_from_spp"] = start_passes
     if bad:
