@@ -14,6 +14,7 @@ from jax.test_util import check_grads
 from scipy import stats
 
 from jaxmis.render import lights as L
+from jaxmis.render import vec as V
 from jaxmis.render.frame import frame_from_normal, to_world
 from jaxmis.render.vec import Vec3
 
@@ -482,7 +483,6 @@ def test_triangle_rejects_degenerate_naming_vertices():
 def test_float32_sincos_against_float64():
     """The float32 polynomial `sincos` (used by every sampler) stays within 1.6 ulp of 1 of
     float64 sin and cos on [-100, 100], quadrant boundaries included; float64 uses XLA's."""
-    from jaxmis.render import vec as V
 
     grid = np.linspace(-100, 100, 400_001)
     quadrants = np.arange(-60, 61) * (np.pi / 2)
@@ -501,7 +501,6 @@ def test_float32_sincos_against_float64():
 def test_selection_index_and_take_match_numpy(n):
     """The written-out selection and table reads (n <= SELECT_MAX_ROWS) and the searchsorted
     and gather ones (larger n) agree with numpy, ties at the cdf's steps included."""
-    from jaxmis.render import vec as V
 
     rng = np.random.default_rng(n)
     pmf = rng.random(n) * (rng.random(n) > 0.2) + 1e-3
@@ -514,3 +513,39 @@ def test_selection_index_and_take_match_numpy(n):
     table = jnp.asarray(rng.random(n))
     np.testing.assert_array_equal(np.asarray(V.take(table, jnp.asarray(expected))),
                                   np.asarray(table)[expected])
+
+
+# every light kind's solid-angle sampler, and the other techniques on a rectangle
+JACOBIAN_CASES = [(name, "spherical", N_UP) for name in LIGHTS] + [
+    ("rectangle", "area", N_UP), ("rectangle", "parallel", N_UP)]
+
+
+def test_pdf_is_inverse_jacobian_of_sampling_map():
+    """Every sampler's reported pdf is the inverse of its map's solid-angle Jacobian,
+    `|w · (∂w/∂u1 × ∂w/∂u2)| · pdf = 1` (forward-mode derivatives, float64), at random `u`
+    from random points below the lights: a pointwise check far finer than a chi-square
+    (tests/test_technique_pairs.py's, at 2·10⁵ samples, misses a 1.4% error in a light's
+    share and a ±2.6% gradient across it half the time)."""
+    k = 512
+    rng = np.random.default_rng(12)
+    x = Vec3(*(jnp.asarray(X[i] + rng.uniform(-0.2, 0.2, k) * (i < 2)) for i in range(3)))
+    n = _bcast(N_UP, k)
+    u1, u2 = (jnp.asarray(rng.uniform(1e-3, 1 - 1e-3, k)) for _ in range(2))
+    for light_name, tech, _ in JACOBIAN_CASES:
+        lp = L.LightTable.from_list([LIGHTS[light_name]()]).gather(jnp.zeros(k, jnp.int32))
+
+        @jax.jit
+        def check(u1, u2):
+            def sample(a, b):
+                s = L.sample(tech, lp, x, n, a, b)
+                return s.w, s.pdf
+
+            (w, pdf), derivative = jax.linearize(sample, u1, u2)
+            dw1, dw2 = (derivative(*t)[0] for t in ((jnp.ones(k), jnp.zeros(k)),
+                                                    (jnp.zeros(k), jnp.ones(k))))
+            return jnp.abs(V.dot(w, V.cross(dw1, dw2))) * pdf, pdf
+
+        ratio, pdf = (np.asarray(a) for a in check(u1, u2))
+        valid = pdf > 0
+        assert valid.mean() > 0.25, (light_name, tech)  # a sphere's area: its near cap
+        np.testing.assert_allclose(ratio[valid], 1.0, rtol=1e-9, err_msg=f"{light_name}/{tech}")

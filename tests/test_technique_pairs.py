@@ -229,6 +229,11 @@ def _rect_args(center, half):
 # ------------------------------------------------------------------------------------------
 
 CHI2_SET = ("bsdf", "area@trained", "spherical@trained", "area@uniform")
+# Power (experiments/chi2_trained_sweep.py): the bins' quadrature is exact here (the pdf
+# is smooth in every bin; sub 4 -> 16 changes no bin by 4e-14), and at this N and LEVEL the
+# test fails half the time for a 1.4% error in a light's share of the pmf, a +-2.6% linear
+# gradient of the density across the lights or a 17% error in one bin; finer errors of the
+# samplers' pdfs are tests/test_lights.py's pointwise Jacobian check's.
 N_CHI2 = 200_000
 NU = NV = 8
 LEVEL = C.sidak(0.01, 2)
