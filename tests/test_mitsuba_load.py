@@ -841,3 +841,19 @@ def test_integrator_is_honoured_or_reported(tmp_path, integrator, expect):
     else:
         assert len(msgs) == 1 and "\n" not in msgs[0], msgs
         assert msgs[0].startswith(f"{p}:{line_of(p, '<integrator')}: ") and expect in msgs[0]
+
+
+@pytest.mark.parametrize("sampler", ["ldsampler", "multijitter", "stratified", "orthogonal"])
+def test_non_independent_sampler_warns(tmp_path, sampler):
+    """jaxmis draws independent samples: a file asking for another sampler renders the same
+    expected image with independent noise, and is told so (Mitsuba's QMC noise at equal spp
+    can be far lower: veach_v05 with `ldsampler` was 12x lower in relMSE at 64 spp)."""
+    p = write(tmp_path, scene_xml('<shape type="cube"/>').replace(
+        "<film", f'<sampler type="{sampler}"><integer name="sample_count" value="8"/>'
+        "</sampler>\n<film"))
+    with pytest.warns(SceneFileWarning) as w:
+        s = load_scene(p)
+    msgs = [str(x.message) for x in w]
+    assert len(msgs) == 1 and f"{p}:{line_of(p, sampler)}:" in msgs[0]
+    assert "independent samples" in msgs[0] and repr(sampler) in msgs[0]
+    assert s.sensor.spp == 8

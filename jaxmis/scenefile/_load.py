@@ -10,7 +10,10 @@ Mitsuba 3's (also for 0.5 files, as Mitsuba 3 reads them).
 outputs linear radiance): `width`/`height` (default 768×576); crop windows are errors.
 `rfilter`: `box`, or `gaussian` (`stddev`, default 0.5 pixel; also without an `rfilter`, as
 Mitsuba's default) by filter importance sampling (`geometry.camera`); any other warns and is
-replaced by a box. Any sampler type: `sample_count` (default 4) becomes `Sensor.spp`.
+replaced by a box. Any sampler type: `sample_count` (default 4) becomes `Sensor.spp`; jaxmis
+draws independent samples, so a stratified or low-discrepancy sampler (`stratified`,
+`multijitter`, `orthogonal`, `ldsampler`) warns: the same expected image, the noise of
+`independent` (Mitsuba's with such a sampler can be far lower at equal spp).
 
 **Shapes.** `rectangle` (`Shape.rectangle=True`), `cube`, `disk` (a 64-segment fan), `sphere`
 (`center`, `radius`, `to_world` of rotation, uniform scale and translation), `obj`/`ply`
@@ -575,6 +578,10 @@ def _sensor(obj: Plugin, loc: Loc, parsed: ParsedFile) -> Sensor:
     if film is not None:
         width, height, stddev = _film(*film, parsed)
     if sampler is not None:
+        if sampler[0].type != "independent":
+            warn(sampler[1], f"{sampler[0].describe()}: jaxmis draws independent samples (the "
+                 f"same expected image; the noise of 'independent', where Mitsuba's "
+                 f"{sampler[0].type!r} can be lower at equal spp)")
         sr = _Reader(sampler[0], parsed)
         spp = sr.int("sample_count", 4)
         if not 1 <= spp <= MAX_SPP:

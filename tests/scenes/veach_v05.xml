@@ -20,7 +20,7 @@
         <transform name="toWorld">
             <lookat origin="0 2.5 15" target="0 -1.5 2.5" up="0 1 0"/>
         </transform>
-        <sampler type="ldsampler">
+        <sampler type="independent">
             <integer name="sampleCount" value="$spp"/>
         </sampler>
         <film type="hdrfilm">
