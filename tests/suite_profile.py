@@ -38,7 +38,9 @@ class SuiteProfile:
     def __init__(self, path, is_worker):
         self.path = path
         self.is_worker = is_worker
-        self.totals = collections.Counter()  # this process's running sums of the events
+        # this process's running sums of the events
+        self.totals = collections.Counter(
+            dict.fromkeys([*_EVENTS.values(), *_COUNTS.values()], 0))
         self.records = []  # the controller's (or a run without xdist's) collected records
         jax.monitoring.register_event_duration_secs_listener(self._on_duration)
 
