@@ -5,8 +5,9 @@ test that first needs it): the process's CPU time (all threads) plus that of the
 it waited for, the wall time, and JAX's compile events (`jax.monitoring`): the seconds and
 count of backend compiles (XLA; a read from the persistent cache counts as one, with its
 seconds), the cache hits, and the seconds of tracing and lowering (JSON only: these are wall
-times, and the Embree path's worker threads trace at once, so they overlap). With xdist the workers send their records with the test reports;
-the run writes them all to FILE.json and prints the heaviest tests and files.
+times, and the Embree path's worker threads trace at once, so they overlap). With xdist the
+workers send their records with the test reports; the run writes them all to FILE.json and
+prints the heaviest tests and files.
 """
 import collections
 import json
