@@ -42,6 +42,7 @@ blocks beyond 4 sigma are expected). Small settings check that it runs; the issu
 """
 
 import argparse
+import json
 import pathlib
 import re
 import sys
@@ -108,10 +109,59 @@ def mitsuba_chunks(scene, max_depth: int, spp: int, chunks: int, seed: int = 100
     return stack
 
 
+def against_reference(images: np.ndarray, ref: np.ndarray) -> dict:
+    """Image mean, 8x8 blocks and relMSE of `images` [seeds, H, W, 3] against the reference
+    chunks `ref` [chunks, H, W, 3]."""
+    ref_mean = ref.mean(0)
+    rel = (images.mean((1, 2, 3)) - ref_mean.mean()) / ref_mean.mean()
+    sigma = np.sqrt(images.mean((1, 2, 3)).var(ddof=1) / len(images)
+                    + ref.mean((1, 2, 3)).var(ddof=1) / len(ref)) / ref_mean.mean()
+    (mj, vj), (mr, vr) = block_stats(images), block_stats(ref)
+    # beyond float32 rounding (1e-4 of the block) only: a block of directly seen emitters has
+    # no variance on either side
+    d = np.where(np.abs(mj - mr) > 1e-4 * np.abs(mr), mj - mr, 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        z = np.nan_to_num(d / np.sqrt(vj + vr), posinf=np.inf, neginf=-np.inf)
+    worst = np.argsort(-np.abs(z), axis=None)[:3]
+    relmse = [float(np.mean((im - ref_mean) ** 2 / (ref_mean**2 + 1e-4))) for im in images]
+    return {"image_mean_rel_diff": float(rel.mean()), "image_mean_rel_se": float(sigma),
+            "blocks_beyond_4_sigma": int(np.sum(np.abs(z) > 4)), "blocks": int(z.size),
+            "max_block_z": float(np.abs(z).max()),
+            "worst_blocks": [{"block_row_col_channel": [int(i) for i in
+                                                        np.unravel_index(k, z.shape)],
+                              "z": float(z.flat[k])} for k in worst],
+            "relmse": mean_se(relmse)}
+
+
+def reference_file(args, stem: str, digest: str, depth: int, chunks: int) -> pathlib.Path:
+    return (args.out / "references"
+            / f"{stem}-{digest}-{mi.variant()}-depth{depth}-{chunks}x{args.ref_spp}.npz")
+
+
 def mean_se(values) -> dict:
     v = np.asarray(values, float)
     return {"mean": float(v.mean()),
             "se": float(v.std(ddof=1) / np.sqrt(len(v))) if len(v) > 1 else None}
+
+
+def rescore(path: pathlib.Path, args) -> dict:
+    """The saved result of `path` with its mean and block tests recomputed from the saved
+    images and the cached reference (the timings and per-depth errors are kept)."""
+    result = json.loads((args.out / path.stem / "result.json").read_text(encoding="utf-8"))
+    source = resized(path, args.resolution)
+    try:
+        digest = io.file_sha256(source)[:12]
+    finally:
+        if source != path:
+            source.unlink()
+    with np.load(reference_file(args, path.stem, digest, args.max_depth,
+                                args.ref_chunks)) as data:
+        ref = data["chunks"]
+    with np.load(args.out / path.stem / "images.npz") as images:
+        result["mitsuba"] |= against_reference(images["mitsuba"].astype(np.float64), ref)
+        for strategy, entry in result["strategies"].items():
+            entry |= against_reference(images[strategy].astype(np.float64), ref)
+    return result
 
 
 def study(path: pathlib.Path, args) -> dict:
@@ -128,9 +178,8 @@ def study(path: pathlib.Path, args) -> dict:
     refs = {}
     for d in tqdm(range(1, args.max_depth + 1), desc=f"{path.stem} Mitsuba references"):
         chunks = args.ref_chunks if d == args.max_depth else args.depth_ref_chunks
-        refs[d] = mitsuba_chunks(mi_scene, d, args.ref_spp, chunks, cache=(
-            args.out / "references"
-            / f"{path.stem}-{digest}-{mi.variant()}-depth{d}-{chunks}x{args.ref_spp}.npz"))
+        refs[d] = mitsuba_chunks(mi_scene, d, args.ref_spp, chunks,
+                                 cache=reference_file(args, path.stem, digest, d, chunks))
     ref = refs[args.max_depth]
     depth_refs = [refs[v + 2].mean(0) - refs[v + 1].mean(0) for v in range(args.max_depth - 1)]
     pixels = ref[0].shape[0] * ref[0].shape[1]
@@ -148,28 +197,6 @@ def study(path: pathlib.Path, args) -> dict:
                             integrator="path", max_depth=args.max_depth,
                             continuation=args.continuation, **fields)
 
-    def relmse(image) -> float:
-        return float(np.mean((image - ref_mean) ** 2 / (ref_mean**2 + 1e-4)))
-
-    mr, vr = block_stats(ref)
-
-    def against_reference(images: np.ndarray) -> dict:
-        """Image mean and 8x8 blocks of `images` [seeds, H, W, 3] against the reference."""
-        rel = (images.mean((1, 2, 3)) - ref_mean.mean()) / ref_mean.mean()
-        sigma = np.sqrt(images.mean((1, 2, 3)).var(ddof=1) / len(images)
-                        + ref.mean((1, 2, 3)).var(ddof=1) / len(ref)) / ref_mean.mean()
-        mj, vj = block_stats(images)
-        with np.errstate(invalid="ignore", divide="ignore"):  # black blocks: 0 / 0
-            z = np.nan_to_num((mj - mr) / np.sqrt(vj + vr))
-        worst = np.argsort(-np.abs(z), axis=None)[:3]
-        return {"image_mean_rel_diff": float(rel.mean()), "image_mean_rel_se": float(sigma),
-                "blocks_beyond_4_sigma": int(np.sum(np.abs(z) > 4)), "blocks": int(z.size),
-                "max_block_z": float(np.abs(z).max()),
-                "worst_blocks": [{"block_row_col_channel": [int(i) for i in
-                                                            np.unravel_index(k, z.shape)],
-                                  "z": float(z.flat[k])} for k in worst],
-                "relmse": mean_se([relmse(im) for im in images])}
-
     seconds = {strategy: [] for strategy in args.strategies}
     mitsuba_timings = []
     for _ in range(args.timing_rounds):  # alternating, so that load changes hit all alike
@@ -179,7 +206,7 @@ def study(path: pathlib.Path, args) -> dict:
         mitsuba_timings.append(mitsuba_seconds())
     mitsuba_images = mitsuba_chunks(mi_scene, args.max_depth, args.spp, args.seeds, seed=2000)
     # Mitsuba's own seeds through the same test: the block statistic's false alarms
-    mitsuba = {"variant": mi.variant(), **against_reference(mitsuba_images),
+    mitsuba = {"variant": mi.variant(), **against_reference(mitsuba_images, ref),
                "seconds_per_sample": (float(np.median(mitsuba_timings)) if mitsuba_timings
                                       else None)}
     if mitsuba["seconds_per_sample"] is not None:
@@ -201,7 +228,7 @@ def study(path: pathlib.Path, args) -> dict:
         saved[strategy] = jx.astype(np.float32)
         depth_mse = np.asarray(depth_mse)
         out["strategies"][strategy] = {
-            **against_reference(jx),
+            **against_reference(jx, ref),
             "depth_mse": [mean_se(depth_mse[:, v]) for v in range(depth_mse.shape[1])],
             "samples_per_second": mean_se(rates),
             "seconds_per_sample": float(np.median(seconds[strategy])) if seconds[strategy]
@@ -260,6 +287,9 @@ def main() -> None:
     parser.add_argument("--strategies", type=lambda s: s.split(","),
                         default=["power", "optimal"])
     parser.add_argument("--out", type=pathlib.Path, default=ROOT / "results" / "path")
+    parser.add_argument("--rescore", action="store_true",
+                        help="no rendering: the mean and block tests again, from the saved "
+                        "images and cached references (the same options as the run)")
     args = parser.parse_args()
     if args.max_depth < 2 or args.seeds < 2:
         parser.error("--max-depth must be >= 2 and --seeds >= 2")
@@ -271,7 +301,11 @@ def main() -> None:
         mi.set_variant("scalar_rgb")
     for path in args.scenes:
         config = {k: [str(p) for p in v] if k == "scenes" else v for k, v in vars(args).items()}
-        result = study(path, args) | {"run": io.run_metadata(seed=0, config=config)}
+        if args.rescore:
+            result = rescore(path, args)
+            result["rescored"] = io.run_metadata(seed=0, config=config)
+        else:
+            result = study(path, args) | {"run": io.run_metadata(seed=0, config=config)}
         target = args.out / path.stem / "result.json"
         io.write_json(target, result)
         print(target)
