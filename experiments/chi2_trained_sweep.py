@@ -3,6 +3,10 @@ construction (the test's own helpers) at `N` samples per seed, for several seeds
 bins' quadrature at `--sub` sub-cells (the test: 4, coarse rule sub/2). Seed 0 draws the
 test's own samples first (its stream at N = 2·10⁵), seeds ≥ 1 independent ones.
 
+Measured (2026-12-18): spherical@trained p = 0.124 (N = 2·10⁵, the test's), 0.025, 0.444,
+0.757 (N = 2·10⁶, seeds 0-2), 0.961 (N = 2·10⁷, seed 100): no collapse with N, so the
+density matches the sampler (noncentrality at the test's N below 2.5 at 95%).
+
     python experiments/chi2_trained_sweep.py --n 2000000 --seeds 8 spherical@trained
 """
 
