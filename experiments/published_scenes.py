@@ -13,11 +13,12 @@ under `--data` (a checkout of mitsuba-renderer/mitsuba-data, outside git):
 Per file:
 1. jaxmis loads it (`load_scene`, or `load_pbrt` with the integrator options it maps) and
    renders it with the file's integrator (`path` where the file says path), film and filter,
-   `--rounds` times at `--spp` with seeds `seed + r` (techniques: bsdf + the light technique
-   Mitsuba uses, unless a pbrt file names them).
+   `--rounds` times at `--spp` with seeds `seed + f + r`, f the file's own offset
+   (`file_seed`: files of one geometry are independent checks; techniques: bsdf + the light
+   technique Mitsuba uses, unless a pbrt file names them).
 2. Mitsuba renders the same file (a pbrt file: its `save_scene` export) with the file's own
-   integrator at `--ref-spp` in `--ref-chunks` seeds (chunk c: seed 10000 + c); the chunks
-   are cached in `<out>/references/` keyed by the file's SHA-256, variant and spp.
+   integrator at `--ref-spp` in `--ref-chunks` seeds (chunk c: f + 10000 + 1009 c); the chunks
+   are cached in `<out>/references/` keyed by the file's SHA-256, variant, spp and f.
 3. The image mean's relative difference (standard error from the spread of jaxmis's rounds
    and the reference's chunks), and the 8x8-block test: |jaxmis - reference| <= 4 sigma per
    block and channel, beyond 1e-4 of the block's value (float32 rounding). A *silent*
@@ -43,6 +44,7 @@ import sys
 import tempfile
 import time
 import warnings
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -79,9 +81,16 @@ def load_jaxmis(path: Path) -> tuple[object, dict, list[str]]:
     return scene, options, [f"{w.category.__name__}: {w.message}" for w in caught]
 
 
+def file_seed(path: Path) -> int:
+    """A seed offset of its own for each file (by name), so that files of the same geometry
+    (cbox-rgb.xml and cbox.xml) are independent checks, not the same random numbers twice."""
+    return zlib.crc32(path.name.encode()) % 9973 * 1000
+
+
 def mitsuba_chunks(mi, path: Path, jx_scene, spp: int, chunks: int, cache: Path) -> tuple:
     """Mitsuba's renders `[chunks, H, W, 3]` of the file with its own integrator, cached."""
-    key = f"{path.stem}-{io.file_sha256(path)[:12]}-{mi.variant()}-{chunks}x{spp}.npz"
+    key = (f"{path.stem}-{io.file_sha256(path)[:12]}-{mi.variant()}-{chunks}x{spp}"
+           f"-seed{file_seed(path)}.npz")
     target = cache / key
     if target.exists():
         with np.load(target) as data:
@@ -100,7 +109,8 @@ def mitsuba_chunks(mi, path: Path, jx_scene, spp: int, chunks: int, cache: Path)
             acc, done = np.zeros((h, w, 3)), 0
             while done < spp:
                 n = min(per_call, spp - done)
-                img = mi.render(scene, spp=n, seed=10_000 + c * 1009 + done)
+                seed = file_seed(path) + 10_000 + c * 1009 + done
+                img = mi.render(scene, spp=n, seed=seed)
                 acc += np.array(img, np.float64)[..., :3] * n
                 done += n
             parts.append(acc / spp)
@@ -185,8 +195,9 @@ def study(path: Path, args, mi, cache: Path) -> dict:
             integrator = (str(data["integrator"][0]), int(data["integrator"][1]))
     else:
         images, rates = [], []
-        for r in tqdm(range(args.rounds), desc=f"{path.stem} jaxmis", unit="round"):
-            result = render(scene, RenderConfig(spp=args.spp, seed=args.seed + r, **options),
+        seeds = np.arange(args.rounds) + args.seed + file_seed(path)
+        for seed in tqdm(seeds, desc=f"{path.stem} jaxmis", unit="round"):
+            result = render(scene, RenderConfig(spp=args.spp, seed=int(seed), **options),
                             progress=False)
             images.append(np.asarray(result.image, np.float64))
             rates.append(result.stats["samples_per_second"])
@@ -195,7 +206,7 @@ def study(path: Path, args, mi, cache: Path) -> dict:
         with io.atomic_path(saved) as tmp_file:
             np.savez_compressed(tmp_file, rounds=jx.astype(np.float32), rates=rates,
                                 integrator=np.array(integrator, dtype=object).astype(str),
-                                seeds=np.arange(args.rounds) + args.seed)
+                                seeds=seeds)
     out = compare(jx, ref, len(jx) * args.spp, sample_bound(scene))
     out |= {"file": str(path), "sha256": io.file_sha256(path),
             "resolution": [s.width, s.height], "gaussian_stddev": s.gaussian_stddev,
