@@ -364,8 +364,15 @@ def render_path(scene, config, *, progress: bool = True, max_depth: int, rr_dept
     for strategies that solve systems, its solve status; with `layers`, every depth's
     strategy layers are prefixed `depth<v>.`. Time budgets, `checkpoint` and `resume` work
     as for `render.render`'s direct integrator (the checkpoint holds every depth's state)."""
-    from .render import TIMING_NOTE, RenderResult, _check_memory, _status_counts, budget_spent
-    from .selection import check_trainable, train_selection
+    from .render import (
+        TIMING_NOTE,
+        RenderResult,
+        _check_memory,
+        _status_counts,
+        _with_trained_selection,
+        budget_spent,
+    )
+    from .selection import check_trainable
 
     check_path_config(config, scene)
     budget = config.time_budget
@@ -396,14 +403,8 @@ def render_path(scene, config, *, progress: bool = True, max_depth: int, rr_dept
                   config.layers, dtype, len(tech.light_kinds) if trained else 0,
                   extra_per_pixel=path_state_bytes(1, strategies[1:], counts, config.layers,
                                                    dtype))
-    arrays, training = prepared.arrays, None
-    if trained:  # as `direct`'s (the same pmf): every vertex takes its pixel's pmf
-        training = train_selection(prepared, passes=config.selection_training,
-                                   tile=config.selection_tile, floor=config.selection_floor,
-                                   seed=config.seed, chunk_pixels=config.tile_pixels)
-        pmf = jnp.asarray(training.pmf, dtype)
-        arrays = arrays._replace(selection=tuple(
-            pmf if kind == "trained" else p for kind, p in zip(tech.pmfs, arrays.selection)))
+    # as `direct`'s (the same pmf): every vertex takes its pixel's pmf
+    arrays, training = _with_trained_selection(prepared, config, dtype)
     training_seconds = training.stats["seconds"] if trained else 0.0
     tile = min(config.tile_pixels, num_pixels)
     n_tiles = -(-num_pixels // tile)

@@ -231,6 +231,22 @@ def state_bytes(strategy: Strategy, counts, layers: bool, dtype) -> int:
                                              state))
 
 
+def _with_trained_selection(prepared, config, dtype):
+    """`(arrays, training)`: the prepared arrays with the pmf `train_selection` learns in the
+    slots of trained light selection (training None, arrays unchanged, where there is none)."""
+    tech = prepared.techniques
+    if "trained" not in tech.pmfs:
+        return prepared.arrays, None
+    training = train_selection(prepared, passes=config.selection_training,
+                               tile=config.selection_tile, floor=config.selection_floor,
+                               seed=config.seed, chunk_pixels=config.tile_pixels,
+                               devices=config.devices)
+    pmf = jnp.asarray(training.pmf, dtype)
+    return prepared.arrays._replace(selection=tuple(
+        pmf if kind == "trained" else p
+        for kind, p in zip(tech.pmfs, prepared.arrays.selection))), training
+
+
 def _check_memory(pixels: int, strategy: Strategy, counts, layers: bool, dtype,
                   selection_lights: int = 0, *, extra_per_pixel: int = 0) -> None:
     """Refuse a film whose per-pixel buffers (strategy state, image, emission, a trained
@@ -314,15 +330,8 @@ def render(scene: Scene, config: RenderConfig, *, progress: bool = True,
         check_trainable(prepared)
     _check_memory(pixels_total, strategy, counts, config.layers, dtype,
                   len(tech.light_kinds) if trained else 0)
-    arrays, training = prepared.arrays, None
-    if trained:  # a resumed render trains again: the pmf is reproducible from the seed
-        training = train_selection(prepared, passes=config.selection_training,
-                                   tile=config.selection_tile, floor=config.selection_floor,
-                                   seed=config.seed, chunk_pixels=config.tile_pixels,
-                                   devices=config.devices)
-        pmf = jnp.asarray(training.pmf, dtype)
-        arrays = arrays._replace(selection=tuple(
-            pmf if kind == "trained" else p for kind, p in zip(tech.pmfs, arrays.selection)))
+    # a resumed render trains again: the pmf is reproducible from the seed
+    arrays, training = _with_trained_selection(prepared, config, dtype)
     training_seconds = training.stats["seconds"] if trained else 0.0
     key = checkpoint_key(scene, config, prepared, arrays)
     layout = Layout.of(strategy, counts, dtype, pixels_total)
